@@ -1,0 +1,173 @@
+"""Continuous-time Markov chains: the mode process r(t) of eqs. (15)-(16).
+
+Convention, stated once and validated everywhere: the generator ``Pi`` has row i = "from
+mode i", ``Pi[i, j] >= 0`` for i != j is the rate of jumping i -> j, and every row sums to
+zero (eq. (16): ``pi_ii = -sum_{j != i} pi_ij``). Modes are 0..N-1 inside arrays and 1..N in
+files, tables and figures.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import scipy.linalg
+
+from ..errors import ScenarioError
+
+__all__ = ["Generator", "ModePath", "run_rng"]
+
+#: rows must sum to zero within this fraction of the largest rate
+ROW_SUM_RTOL = 1e-9
+
+
+def run_rng(seed: int, run: int) -> np.random.Generator:
+    """The random generator of run ``run`` of a campaign with seed ``seed``.
+
+    Derived with :class:`numpy.random.SeedSequence` from ``(seed, run)`` alone, so a run's
+    draws never depend on chunking, worker count or executor.
+    """
+    return np.random.default_rng(np.random.SeedSequence(int(seed), spawn_key=(int(run),)))
+
+
+@dataclass(frozen=True)
+class ModePath:
+    """One sampled path of the chain on ``[0, horizon]``.
+
+    ``times[0] == 0`` and ``modes[k]`` (0-based) holds on ``[times[k], times[k+1])``; the
+    last mode holds until the horizon. The path is right-continuous, as in eq. (15).
+    """
+
+    times: np.ndarray
+    modes: np.ndarray
+    horizon: float
+
+    def mode_at(self, t: np.ndarray | float) -> np.ndarray:
+        """Mode (0-based) at time(s) ``t`` (right-continuous)."""
+        idx = np.searchsorted(self.times, np.asarray(t, dtype=float), side="right") - 1
+        return self.modes[np.clip(idx, 0, len(self.modes) - 1)]
+
+    @property
+    def n_switches(self) -> int:
+        return len(self.times) - 1
+
+    def occupation(self, n_modes: int) -> np.ndarray:
+        """Time spent in each mode, in seconds."""
+        ends = np.append(self.times[1:], self.horizon)
+        return np.bincount(self.modes, weights=ends - self.times, minlength=n_modes)
+
+
+class Generator:
+    """Validated generator (transition-rate matrix) ``Pi`` of a CTMC, eqs. (15)-(16).
+
+    Parameters
+    ----------
+    Pi : array_like, shape (N, N)
+        Square, finite, off-diagonal entries >= 0, rows summing to zero (row i = from mode i).
+    field : str
+        Name used in error messages (the scenario field the matrix came from).
+
+    Raises
+    ------
+    ScenarioError
+        Naming the row and the reason when ``Pi`` is not a generator.
+    """
+
+    def __init__(self, Pi, field: str = "markov.generator"):
+        P = np.asarray(Pi, dtype=float)
+        if P.ndim != 2 or P.shape[0] != P.shape[1] or P.shape[0] == 0:
+            raise ScenarioError(
+                f"{field}: must be a square N x N matrix, got shape {P.shape}; "
+                "give one row per mode"
+            )
+        if not np.all(np.isfinite(P)):
+            raise ScenarioError(f"{field}: entries must be finite; replace inf/nan entries")
+        n = P.shape[0]
+        scale = max(np.max(np.abs(P)), 1e-300)
+        for i in range(n):
+            off = np.delete(P[i], i)
+            if np.any(off < 0):
+                j = int(np.argmin(np.where(np.arange(n) == i, np.inf, P[i])))
+                raise ScenarioError(
+                    f"{field}: row {i + 1} has negative rate {P[i, j]!r} to mode {j + 1}; "
+                    "off-diagonal rates must be >= 0"
+                )
+            s = P[i].sum()
+            if abs(s) > ROW_SUM_RTOL * scale:
+                raise ScenarioError(
+                    f"{field}: row {i + 1} sums to {s!r}, not 0; set the diagonal to "
+                    f"{-off.sum()!r} (minus the sum of the row's other rates)"
+                )
+        self.Pi = P
+        self.n_modes = n
+
+    # ------------------------------------------------------------------ properties
+    @property
+    def exit_rates(self) -> np.ndarray:
+        """``-pi_ii``: rate of leaving each mode (1 / mean holding time)."""
+        return -np.diag(self.Pi).copy()
+
+    def jump_chain(self) -> np.ndarray:
+        """Transition matrix of the embedded jump chain (absorbing modes map to themselves)."""
+        q = self.exit_rates
+        J = np.zeros_like(self.Pi)
+        for i in range(self.n_modes):
+            if q[i] > 0:
+                J[i] = self.Pi[i] / q[i]
+                J[i, i] = 0.0
+            else:
+                J[i, i] = 1.0
+        return J
+
+    def stationary(self) -> np.ndarray:
+        """Stationary distribution: ``pi^T Pi = 0``, ``sum(pi) = 1`` (least squares).
+
+        Unique when the chain is irreducible; otherwise the minimum-norm solution is returned.
+        """
+        n = self.n_modes
+        M = np.vstack([self.Pi.T, np.ones((1, n))])
+        b = np.zeros(n + 1)
+        b[-1] = 1.0
+        p, *_ = np.linalg.lstsq(M, b, rcond=None)
+        p = np.clip(p, 0.0, None)
+        return p / p.sum()
+
+    def transient(self, p0, t: float) -> np.ndarray:
+        """Distribution at time ``t`` from ``p0``: ``p(t)^T = p0^T expm(Pi t)``."""
+        return np.asarray(p0, float) @ scipy.linalg.expm(self.Pi * float(t))
+
+    # ------------------------------------------------------------------ sampling
+    def sample_path(
+        self, rng: np.random.Generator, initial_mode: int, horizon: float
+    ) -> ModePath:
+        """Sample a path exactly: exponential holding times, then the jump chain.
+
+        Never per-step coin flips: the switch instants are continuous random times.
+
+        Parameters
+        ----------
+        rng : numpy.random.Generator
+        initial_mode : int
+            0-based mode at t = 0.
+        horizon : float
+            Path length in seconds.
+        """
+        q = self.exit_rates
+        J = self.jump_chain()
+        cum = np.cumsum(J, axis=1)
+        times = [0.0]
+        modes = [int(initial_mode)]
+        t = 0.0
+        i = int(initial_mode)
+        while True:
+            if q[i] <= 0:
+                break
+            t += rng.exponential(1.0 / q[i])
+            if t >= horizon:
+                break
+            u = rng.random()
+            j = int(np.searchsorted(cum[i], u * cum[i, -1], side="right"))
+            i = min(j, self.n_modes - 1)
+            times.append(t)
+            modes.append(i)
+        return ModePath(np.array(times), np.array(modes, dtype=np.int64), float(horizon))

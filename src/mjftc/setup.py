@@ -1,0 +1,217 @@
+"""Assembly: a validated :class:`~mjftc.config.Scenario` -> the numerical :class:`Problem`.
+
+This is where the second stage of validation happens (generator, matrix shapes, expressions,
+initial state sizes, gains), each failure a one-line :class:`~mjftc.errors.ScenarioError`.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from .config import Scenario
+from .control.laws import ControlParams, control_params
+from .errors import GainsError, ScenarioError
+from .estimation.gains import ObserverGains, load_gains
+from .model.markov import Generator, ModePath, run_rng
+from .model.plants.quadrotor import STATE_NAMES, STATE_UNITS, QuadrotorParams, attitude_matrices
+from .model.signals import SignalSet, compile_signals
+from .model.system import MarkovJumpSystem, SecondOrderForm
+
+__all__ = ["Problem", "build_problem", "build_system"]
+
+
+def _stack(M, N: int, name: str) -> np.ndarray:
+    a = np.asarray(M, dtype=float) if M is not None else None
+    if a is None:
+        raise ScenarioError(f"plant.{name}: missing")
+    if a.ndim == 2:
+        a = np.repeat(a[None], N, axis=0)
+    if a.ndim != 3 or a.shape[0] != N:
+        raise ScenarioError(f"plant.{name}: give one matrix for all modes or a list of {N} "
+                            f"matrices (one per mode); got an array of shape {a.shape}")
+    return a
+
+
+def build_system(sc: Scenario) -> MarkovJumpSystem:
+    """The MarkovJumpSystem of a scenario (validates the generator and the matrices)."""
+    gen = Generator(sc.markov.generator, field="markov.generator")
+    N = gen.n_modes
+    pl = sc.plant
+    if pl.kind == "quadrotor":
+        eff = np.asarray(pl.effectiveness, float)
+        if eff.ndim != 2 or eff.shape != (N, 3):
+            raise ScenarioError(f"plant.effectiveness: shape {eff.shape}; need one row of 3 "
+                                f"(roll, pitch, yaw) per mode ({N} modes)")
+        if np.any(eff <= 0) or np.any(eff > 1):
+            raise ScenarioError("plant.effectiveness: entries must be in (0, 1] (1 = healthy)")
+        A, B, C, F = attitude_matrices(QuadrotorParams(pl.mass, pl.gravity, pl.Ix, pl.Iy, pl.Iz),
+                                       eff, pl.measure)
+        names, units = STATE_NAMES, STATE_UNITS
+    else:
+        A = _stack(pl.A, N, "A")
+        B = _stack(pl.B, N, "B")
+        C = _stack(pl.C, N, "C")
+        F = _stack(pl.F, N, "F")
+        n = A.shape[1]
+        names = tuple(pl.states) if pl.states else tuple(f"x{i + 1}" for i in range(n))
+        units = tuple(pl.units) if pl.units else ("",) * n
+        if len(units) != len(names):
+            raise ScenarioError(f"plant.units: {len(units)} units for {len(names)} states")
+    return MarkovJumpSystem(A, B, C, F, gen, tuple(names), tuple(units))
+
+
+@dataclass
+class Problem:
+    """Everything numerical a simulation needs, built once from a scenario."""
+
+    scenario: Scenario
+    system: MarkovJumpSystem
+    signals: SignalSet
+    gains: ObserverGains
+    control: ControlParams
+    second_order: SecondOrderForm
+    x0: np.ndarray
+    xhat0: np.ndarray
+    ghat0: np.ndarray
+    initial_mode: int  # 0-based
+    param_names: list[str] = field(default_factory=list)
+    param_values: np.ndarray = field(default_factory=lambda: np.zeros(0))
+
+    @property
+    def Ts(self) -> float:
+        return 1.0 / self.scenario.simulation.control_rate
+
+    @property
+    def nsteps(self) -> int:
+        return int(round(self.scenario.simulation.horizon * self.scenario.simulation.control_rate))
+
+    @property
+    def horizon(self) -> float:
+        return self.nsteps * self.Ts
+
+    def draw_run(self, seed: int, run: int):
+        """Initial mode, x0, parameters and mode path of one run, from its own generator.
+
+        Draw order (fixed, documented): initial mode, initial-state perturbation, parameters
+        in ``[parameters]`` order, then the mode path.
+        """
+        rz = self.scenario.randomize
+        rng = run_rng(seed, run)
+        gen = self.system.generator
+        if rz.initial_mode == "fixed":
+            i0 = self.initial_mode
+        else:
+            probs = gen.stationary() if rz.initial_mode == "stationary" else np.asarray(
+                rz.initial_mode, float)
+            i0 = int(rng.choice(gen.n_modes, p=probs / probs.sum()))
+        x0 = self.x0.copy()
+        if rz.x0_spread is not None:
+            x0 = x0 + rng.uniform(-1.0, 1.0, size=x0.shape) * np.asarray(rz.x0_spread, float)
+        prm = self.param_values.copy()
+        for j, name in enumerate(self.param_names):
+            d = rz.parameters.get(name)
+            if d is None:
+                continue
+            if d.dist == "uniform":
+                prm[j] = rng.uniform(d.low, d.high)
+            elif d.dist == "normal":
+                prm[j] = rng.normal(d.mean, d.std)
+            else:
+                prm[j] = float(rng.choice(np.asarray(d.values, float)))
+        path = gen.sample_path(rng, i0, self.horizon)
+        return i0, x0, prm, path
+
+    @property
+    def per_run_signals(self) -> bool:
+        """True when some signal depends on a randomised parameter."""
+        return bool(self.scenario.randomize.parameters) and self.signals.uses_params
+
+
+def _vec(v, size, where, default=0.0):
+    if v is None:
+        return np.full(size, default, dtype=float)
+    a = np.asarray(v, dtype=float)
+    if a.shape != (size,):
+        raise ScenarioError(f"{where}: {a.size} values, need {size}; give one per component")
+    if not np.all(np.isfinite(a)):
+        raise ScenarioError(f"{where}: entries must be finite")
+    return a
+
+
+def _gains(sc: Scenario, system: MarkovJumpSystem) -> ObserverGains:
+    ob = sc.observer
+    zeta = 0.0 if ob.law == "conventional" else ob.zeta
+    if ob.design == "file":
+        g = load_gains(sc.resolve_path(ob.gains_file), system)
+        return g.with_zeta(0.0) if ob.law == "conventional" else g
+    if ob.design == "lmi":
+        from .design.lmi import design_cached
+
+        g = design_cached(sc, system)
+        return g.with_zeta(0.0) if ob.law == "conventional" else g
+    from .design.poles import default_poles, place_observer
+
+    poles = ob.poles if ob.poles is not None else default_poles(system.n, system.r, ob.zeta)
+    from .errors import DesignInfeasible
+
+    try:
+        return place_observer(system, poles, ob.zeta, ob.Lambda).with_zeta(zeta)
+    except DesignInfeasible as exc:
+        raise ScenarioError(str(exc)) from None
+
+
+def build_problem(sc: Scenario, gains: ObserverGains | None = None) -> Problem:
+    """Validate and assemble. ``gains`` overrides the scenario's observer design."""
+    system = build_system(sc)
+    N, n, m, r = system.n_modes, system.n, system.m, system.r
+    if not 1 <= sc.markov.initial_mode <= N:
+        raise ScenarioError(f"markov.initial_mode: {sc.markov.initial_mode} is out of range; "
+                            f"modes are numbered 1..{N}")
+    rz = sc.randomize
+    if isinstance(rz.initial_mode, list):
+        pr = np.asarray(rz.initial_mode, float)
+        if pr.shape != (N,) or np.any(pr < 0) or not np.isclose(pr.sum(), 1.0):
+            raise ScenarioError(f"randomize.initial_mode: {rz.initial_mode} must be {N} "
+                                "probabilities >= 0 summing to 1, 'fixed' or 'stationary'")
+    names = list(sc.parameters)
+    for name in rz.parameters:
+        if name not in sc.parameters:
+            raise ScenarioError(f"randomize.parameters.{name}: not declared in [parameters]; "
+                                f"add '{name} = <nominal value>' there")
+    channels = {"g": sc.channels.get("g", ["0"] * r), "f": sc.channels.get("f", ["0"] * m)}
+    if len(channels["g"]) != r:
+        raise ScenarioError(f"channels.g: {len(channels['g'])} components, but F has r = {r} "
+                            "columns; give one expression per fault channel")
+    if len(channels["f"]) != m:
+        raise ScenarioError(f"channels.f: {len(channels['f'])} components, but B has m = {m} "
+                            "columns; give one expression per input")
+    signals = compile_signals(dict(sc.signals), channels, names)
+    x0 = _vec(sc.initial.x, n, "initial.x")
+    xhat0 = _vec(sc.initial.xhat, n, "initial.xhat")
+    ghat0 = _vec(sc.initial.ghat, r, "initial.ghat")
+    if rz.x0_spread is not None:
+        _vec(rz.x0_spread, n, "randomize.x0_spread")
+    so = system.second_order()
+    xd = _vec(sc.reference.x1, so.k, "reference.x1")
+    ctrl = control_params(sc.controller, so.k, xd)
+    if gains is None:
+        gains = _gains(sc, system)
+    else:
+        try:
+            gains.check_fits(system)
+        except GainsError:
+            raise
+    return Problem(sc, system, signals, gains, ctrl, so, x0, xhat0, ghat0,
+                   sc.markov.initial_mode - 1, names,
+                   np.array([sc.parameters[k] for k in names], dtype=float))
+
+
+def mode_path_arrays(paths: list[ModePath]):
+    """Ragged arrays (times, modes, offsets) of a list of paths, for the kernel."""
+    off = np.zeros(len(paths) + 1, dtype=np.int64)
+    off[1:] = np.cumsum([len(p.times) for p in paths])
+    t = np.concatenate([p.times for p in paths]) if paths else np.zeros(0)
+    md = np.concatenate([p.modes for p in paths]).astype(np.int64) if paths else np.zeros(0, int)
+    return t, md, off

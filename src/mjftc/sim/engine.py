@@ -1,0 +1,88 @@
+"""Batched sampled-data simulation: one entry point, a single run being the batch of one."""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+
+import numpy as np
+
+from ..estimation.adaptive import discretize_observer
+from ..model.markov import ModePath
+from ..setup import Problem, mode_path_arrays
+from .kernel import run_kernel
+from .result import SimResult
+
+__all__ = ["simulate_problem"]
+
+
+def simulate_problem(
+    problem: Problem,
+    *,
+    seed: int,
+    runs: Sequence[int] | int = 1,
+    record_every: int = 1,
+    paths: list[ModePath] | None = None,
+) -> SimResult:
+    """Simulate runs ``runs`` (indices, or a count from 0) of ``problem``.
+
+    Each run draws its initial mode, perturbations, parameters and mode path from its own
+    generator ``run_rng(seed, index)``; ``paths`` overrides the sampled mode paths (tests,
+    comparisons on one identical path).
+
+    Returns
+    -------
+    SimResult
+        Arrays shaped (runs, time, ...), recorded every ``record_every`` control samples.
+    """
+    idx = np.arange(runs) if isinstance(runs, (int, np.integer)) else np.asarray(runs, int)
+    R = len(idx)
+    sysm, g, c, so = problem.system, problem.gains, problem.control, problem.second_order
+    n, m, r = sysm.n, sysm.m, sysm.r
+    x0 = np.empty((n, R))
+    P = max(len(problem.param_names), 1)
+    prm = np.zeros((P, R))
+    drawn = []
+    for q, run in enumerate(idx):
+        i0, xi, pi, path = problem.draw_run(seed, int(run))
+        if paths is not None:
+            path = paths[q]
+        x0[:, q] = xi
+        if len(problem.param_names):
+            prm[:, q] = pi
+        drawn.append(path)
+    xh0 = np.repeat(problem.xhat0[:, None], R, axis=1)
+    gh0 = np.repeat(problem.ghat0[:, None], R, axis=1)
+    pt, pm, poff = mode_path_arrays(drawn)
+    Ts, K = problem.Ts, problem.nsteps
+    S = int(problem.scenario.simulation.substeps)
+    Kg = np.einsum("ab,ibp->iap", g.Lambda, g.T)  # Lambda T_i
+    Phi, Gu, Ge = discretize_observer(sysm.A, sysm.B, sysm.C, sysm.F, g.L, Kg, g.zeta, Ts)
+    nrec = K // record_every + 1
+    o_mode = np.empty((nrec, R), np.int64)
+    o_x = np.empty((nrec, n, R))
+    o_xh = np.empty((nrec, n, R))
+    o_g = np.empty((nrec, r, R))
+    o_gh = np.empty((nrec, r, R))
+    o_u = np.empty((nrec, m, R))
+    status = np.empty(R, np.int64)
+    dstep = np.empty(R, np.int64)
+    dstate = np.empty(R, np.int64)
+    s = problem.signals
+    run_kernel(
+        sysm.A, sysm.B, sysm.F, sysm.C,
+        Phi, Gu, Ge, Kg, float(g.zeta),
+        c.law, so.A21, so.A22, so.B2pinv, so.F2, c.xd, c.k1inv, c.k2, c.k2inv, c.pq, c.gamma,
+        c.epsilon, c.chi, c.eta, c.phi, c.z2_floor, c.c, c.kp, c.kd,
+        s.code, s.consts, s.starts, s.cstarts, s.channels["g"].start, s.channels["g"].stop,
+        s.channels["f"].start, s.channels["f"].stop, prm, problem.per_run_signals,
+        pt, pm, poff, np.ascontiguousarray(x0), xh0, gh0,
+        Ts, K, S, int(record_every), float(problem.scenario.simulation.divergence_bound),
+        o_mode, o_x, o_xh, o_g, o_gh, o_u, status, dstep, dstate,
+    )
+    t = np.arange(nrec) * record_every * Ts
+    return SimResult(
+        problem=problem, seed=int(seed), runs=idx, t=t,
+        mode=o_mode.T.copy(), x=o_x.transpose(2, 0, 1).copy(), xhat=o_xh.transpose(2, 0, 1).copy(),
+        g=o_g.transpose(2, 0, 1).copy(), ghat=o_gh.transpose(2, 0, 1).copy(),
+        u=o_u.transpose(2, 0, 1).copy(), diverged=status.astype(bool),
+        div_step=dstep, div_state=dstate, paths=drawn, record_every=int(record_every))
