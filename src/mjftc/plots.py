@@ -60,7 +60,7 @@ def fig_estimates(series: Series, title="Fig. 6: faults/disturbance g and estima
                     label=f"ĝ{c + 1}, {label}")
         ax.set_ylabel(f"g{c + 1} [N m]")
         ax.grid(alpha=0.3)
-        ax.legend(loc="upper right", fontsize=8)
+        ax.legend(loc="best", fontsize=8)
     axes[-1, 0].set_xlabel("time t [s]")
     axes[0, 0].set_title(title)
     return fig
@@ -81,7 +81,7 @@ def fig_states(series: Series, which: str, title: str):
         ax.set_ylabel(f"{sysm.state_names[i]} [{unit}]")
         ax.axhline(0.0, color="0.5", lw=0.6)
         ax.grid(alpha=0.3)
-        ax.legend(loc="upper right", fontsize=8)
+        ax.legend(loc="best", fontsize=8)
     axes[-1, 0].set_xlabel("time t [s]")
     axes[0, 0].set_title(title)
     return fig

@@ -153,7 +153,8 @@ def _gains(sc: Scenario, system: MarkovJumpSystem) -> ObserverGains:
         return g.with_zeta(0.0) if ob.law == "conventional" else g
     from .design.poles import default_poles, place_observer
 
-    poles = ob.poles if ob.poles is not None else default_poles(system.n, system.r, ob.zeta)
+    poles = (ob.poles if ob.poles is not None else
+             default_poles(system.n, system.r, ob.zeta, 1.0 / sc.simulation.control_rate))
     from .errors import DesignInfeasible
 
     try:

@@ -26,10 +26,12 @@ from ..estimation.gains import ObserverGains
 __all__ = ["default_poles", "place_observer"]
 
 
-def default_poles(n: int, r: int, zeta: float) -> np.ndarray:
+def default_poles(n: int, r: int, zeta: float, Ts: float = 1e-3) -> np.ndarray:
     """The default pole rule (used when a scenario gives no ``observer.poles``).
 
-    n state-error poles spread over [-200, -400] 1/s, and r fault-channel poles at -1/zeta.
+    n state-error poles spread over [-0.2/Ts, -0.4/Ts] (-200..-400 1/s at 1 kHz: fast
+    against the plant, slow enough that the sampled map stays a faithful image of the design,
+    |lambda| Ts <= 0.4), and r fault-channel poles at -1/zeta.
     Why -1/zeta: the FAFE estimate is ghat = eta + zeta eta', where eta is the g-estimate of
     the equivalent extended-state observer (module docstring). If eta lags g by exactly a
     first-order lag 1/(1 + zeta s), then ghat = g: the derivative term cancels the lag. With
@@ -37,7 +39,7 @@ def default_poles(n: int, r: int, zeta: float) -> np.ndarray:
     paper's 0.8 sin(pi t) fault with zeta = 1). For zeta = 0 the g-poles are placed at -50 1/s.
     """
     gp = -1.0 / zeta if zeta > 0 else -50.0
-    return np.concatenate([-np.linspace(200.0, 400.0, n), np.full(r, gp)])
+    return np.concatenate([-np.linspace(0.2, 0.4, n) / Ts, np.full(r, gp)])
 
 
 def place_observer(system, poles, zeta: float, lam: float = 1.0) -> ObserverGains:

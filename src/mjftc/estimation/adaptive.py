@@ -32,8 +32,8 @@ depend on the state's motion between samples; in the paper scenario that bias in
 fed back through the controller, drives the attitude to oscillate at about 2 rad.
 This is NOTES.md item 5 ("the derivative term integrates exactly"), with the proportional
 part zeta K e_y taken at the current sample; the literal recursion ghat_{k+1} = ghat_k +
-K (Ts e_y,k + zeta (e_y,k - e_y,k-1)) delays that part by one sample and, at the gains of the
-paper scenario (||zeta K C F|| Ts of order 10), diverges within 10 ms.
+K (Ts e_y,k + zeta (e_y,k - e_y,k-1)) delays that part by one sample, which with high
+gains (||zeta K C F|| Ts of order 10, our first design) diverged within 10 ms.
 For zeta = 0, eta = ghat and this is the conventional adaptive observer.
 """
 

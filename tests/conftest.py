@@ -1,0 +1,39 @@
+import os
+
+import matplotlib
+import pytest
+
+matplotlib.use("Agg")
+os.environ.setdefault("MJFTC_CACHE", os.path.join(os.path.dirname(__file__), ".cache"))
+
+
+@pytest.fixture
+def paper():
+    from mjftc.config import resolve_scenario
+
+    return resolve_scenario("paper")
+
+
+def matrices_scenario(**over):
+    """A small two-axis second-order MJS given by its matrices (plant kind = "matrices")."""
+    from mjftc.config import scenario_from_dict
+
+    d = {
+        "name": "small",
+        "plant": {
+            "kind": "matrices", "states": ["a", "b", "va", "vb"],
+            "units": ["rad", "rad", "rad/s", "rad/s"],
+            "A": [[[0, 0, 1, 0], [0, 0, 0, 1], [-4, 0, -0.4, 0], [0, -9, 0, -0.6]],
+                  [[0, 0, 1, 0], [0, 0, 0, 1], [-1, 0.5, -0.2, 0], [0, -2, 0, -0.1]]],
+            "B": [[[0, 0], [0, 0], [2, 0], [0, 3]], [[0, 0], [0, 0], [1, 0], [0.5, 1.5]]],
+            "C": [[1, 0, 0, 0], [0, 1, 0, 0], [0, 0, 1, 0], [0, 0, 0, 1]],
+            "F": [[0, 0], [0, 0], [1, 0], [0, 1]],
+        },
+        "markov": {"generator": [[-2.0, 2.0], [3.0, -3.0]], "initial_mode": 1},
+        "initial": {"x": [0.3, -0.2, 0.1, 0.0]},
+        "controller": {"law": "pd", "kp": 9.0, "kd": 6.0},
+        "simulation": {"horizon": 1.0, "control_rate": 200.0, "substeps": 4},
+    }
+    for k, v in over.items():
+        d[k] = {**d.get(k, {}), **v} if isinstance(v, dict) else v
+    return scenario_from_dict(d, "test")

@@ -1,0 +1,103 @@
+"""The sampled-data engine against independent integrations (scipy expm, solve_ivp)."""
+
+import numpy as np
+import pytest
+import scipy.integrate
+import scipy.linalg
+
+from conftest import matrices_scenario
+from mjftc.model.markov import ModePath
+from mjftc.setup import build_problem
+from mjftc.sim.engine import simulate_problem
+
+
+def _single_mode(**over):
+    sc = matrices_scenario(markov={"generator": [[0.0]], "initial_mode": 1}, **over)
+    A = sc.plant.A[0]
+    B = sc.plant.B[0]
+    sc.plant.A, sc.plant.B = [A], [B]
+    return sc
+
+
+def test_single_mode_linear_part_matches_matrix_exponential():
+    sc = _single_mode()
+    pb = build_problem(sc)
+    res = simulate_problem(pb, seed=0)
+    A, B = pb.system.A[0], pb.system.B[0]
+    n, m = B.shape
+    Ts = pb.Ts
+    M = np.zeros((n + m, n + m))
+    M[:n, :n], M[:n, n:] = A, B
+    E = scipy.linalg.expm(M * Ts)
+    Ad, Bd = E[:n, :n], E[:n, n:]
+    x = res.x[0]
+    u = res.u[0]
+    ref = np.empty_like(x)
+    ref[0] = x[0]
+    for k in range(len(x) - 1):
+        ref[k + 1] = Ad @ ref[k] + Bd @ u[k]
+    scale = np.max(np.abs(ref))
+    assert np.max(np.abs(x - ref)) / scale < 1e-9
+
+
+def _piecewise_reference(pb, res, switch_times, modes):
+    """solve_ivp between samples and switch instants, u held from the record, exact f and g."""
+    sysm, sig = pb.system, pb.signals
+    Ts, x = pb.Ts, res.x[0]
+    ref = np.empty_like(x)
+    ref[0] = x[0]
+    for k in range(len(x) - 1):
+        t0, t1 = k * Ts, (k + 1) * Ts
+        cuts = [t0] + [s for s in switch_times if t0 < s < t1] + [t1]
+        xk = ref[k]
+        for a, b in zip(cuts[:-1], cuts[1:], strict=True):
+            i = modes[np.searchsorted(switch_times, a, side="right") - 1]
+            u = res.u[0, k]
+
+            def rhs(t, z, i=i, u=u):
+                f = sig.evaluate("f", [t])[0]
+                g = sig.evaluate("g", [t])[0]
+                return sysm.A[i] @ z + sysm.B[i] @ (u + f) + sysm.F[i] @ g
+
+            sol = scipy.integrate.solve_ivp(rhs, (a, b), xk, rtol=1e-12, atol=1e-14,
+                                            method="DOP853")
+            xk = sol.y[:, -1]
+        ref[k + 1] = xk
+    return ref
+
+
+def test_switching_with_signals_matches_solve_ivp_piecewise():
+    sc = matrices_scenario(channels={"g": ["0.3*sin(3*t)", "0.1"], "f": ["0.2*cos(2*t)", "0"]},
+                           simulation={"horizon": 0.6, "control_rate": 100.0, "substeps": 8})
+    pb = build_problem(sc)
+    sw = np.array([0.0, 0.1234, 0.3, 0.4567])  # 0.3 falls exactly on a sample
+    md = np.array([0, 1, 0, 1])
+    path = ModePath(sw, md, pb.horizon)
+    res = simulate_problem(pb, seed=0, paths=[path])
+    np.testing.assert_array_equal(res.mode[0], path.mode_at(res.t))
+    ref = _piecewise_reference(pb, res, sw, md)
+    err = np.max(np.abs(res.x[0] - ref)) / np.max(np.abs(ref))
+    assert err < 1e-8, err
+
+
+def test_batch_of_one_equals_member_of_batch(paper):
+    pb = build_problem(paper.model_copy(update={}))
+    one = simulate_problem(pb, seed=4, runs=[3])
+    many = simulate_problem(pb, seed=4, runs=range(70))  # spans two blocks of lanes
+    for name in ("x", "xhat", "ghat", "u", "mode"):
+        np.testing.assert_array_equal(getattr(one, name)[0], getattr(many, name)[3])
+
+
+def test_divergence_is_flagged_with_time_state_and_partial_record():
+    sc = matrices_scenario(controller={"law": "pd", "kp": 9.0, "kd": 6.0},
+                           simulation={"horizon": 2.0, "divergence_bound": 5.0},
+                           channels={"g": ["40*t", "0"], "f": ["0", "0"]})
+    sc.observer.poles = [-40.0, -45, -50, -55, -1.0, -1.2]
+    pb = build_problem(sc)
+    res = simulate_problem(pb, seed=0)
+    assert res.diverged[0]
+    k = res.div_step[0]
+    assert 0 < k < pb.nsteps
+    assert np.all(np.isfinite(res.x[0, :k]))
+    assert np.all(np.isnan(res.x[0, k:]))
+    assert "diverged at t =" in res.divergence_message(0)

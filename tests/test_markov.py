@@ -1,0 +1,93 @@
+"""CTMC generator and exact path sampling, against statistical laws with stated tolerances."""
+
+import numpy as np
+import pytest
+import scipy.linalg
+import scipy.stats
+
+from mjftc.errors import ScenarioError
+from mjftc.model.markov import Generator, run_rng
+
+PI = np.array([[-0.36, 0.16, 0.16, 0.04], [0.64, -0.84, 0.16, 0.04],
+               [0.64, 0.16, -0.84, 0.04], [0.64, 0.16, 0.16, -0.96]])  # eq. (52)
+
+
+def test_stationary_is_left_null_vector():
+    p = Generator(PI).stationary()
+    ns = scipy.linalg.null_space(PI.T)[:, 0]
+    np.testing.assert_allclose(p, ns / ns.sum(), rtol=1e-10)
+    assert abs(p.sum() - 1) < 1e-12
+
+
+@pytest.mark.parametrize("bad, words", [
+    ([[-1, 1], [1, -2]], "row 2 sums to"),
+    ([[-1, 1, 0], [1, -1, 0]], "square"),
+    ([[1, -1], [1, -1]], "row 1 has negative rate"),
+    ([[-1, np.inf], [1, -1]], "finite"),
+])
+def test_invalid_generator_names_row_and_reason(bad, words):
+    with pytest.raises(ScenarioError, match=words):
+        Generator(bad)
+
+
+def test_occupation_fractions_within_4_sigma():
+    gen = Generator(PI)
+    p = gen.stationary()
+    T, nb = 20000.0, 200  # batch means over 200 batches of 100 s
+    path = gen.sample_path(run_rng(3, 0), 0, T)
+    edges = np.linspace(0, T, nb + 1)
+    ends = np.append(path.times[1:], T)
+    occ = np.zeros((nb, gen.n_modes))
+    for b in range(nb):
+        lo, hi = edges[b], edges[b + 1]
+        seg = np.clip(np.minimum(ends, hi) - np.maximum(path.times, lo), 0, None)
+        occ[b] = np.bincount(path.modes, weights=seg, minlength=gen.n_modes) / (hi - lo)
+    mean = occ.mean(0)
+    sem = occ.std(0, ddof=1) / np.sqrt(nb)
+    assert np.all(np.abs(mean - p) < 4 * sem), (mean, p, sem)
+
+
+def test_holding_times_exponential_ks():
+    gen = Generator(PI)
+    path = gen.sample_path(run_rng(5, 0), 0, 20000.0)
+    hold = np.diff(path.times)
+    left = path.modes[:-1]
+    for i in range(4):
+        h = hold[left == i]
+        assert h.size > 200
+        pv = scipy.stats.kstest(h, "expon", args=(0, 1 / -PI[i, i])).pvalue
+        assert pv > 1e-3, (i, pv)
+
+
+def test_jump_frequencies_match_jump_chain():
+    gen = Generator(PI)
+    path = gen.sample_path(run_rng(7, 0), 0, 20000.0)
+    J = gen.jump_chain()
+    a, b = path.modes[:-1], path.modes[1:]
+    for i in range(4):
+        n = np.sum(a == i)
+        for j in range(4):
+            if i == j:
+                assert np.sum((a == i) & (b == j)) == 0
+                continue
+            k = np.sum((a == i) & (b == j))
+            sd = np.sqrt(n * J[i, j] * (1 - J[i, j]))
+            assert abs(k - n * J[i, j]) < 4 * sd + 1, (i, j, k, n * J[i, j])
+
+
+def test_transient_distribution_against_monte_carlo():
+    gen = Generator(PI)
+    t = 1.5
+    p_exact = gen.transient([0, 0, 0, 1], t)
+    R = 4000
+    modes = np.array([gen.sample_path(run_rng(11, r), 3, 5.0).mode_at(t) for r in range(R)])
+    freq = np.bincount(modes, minlength=4) / R
+    sd = np.sqrt(p_exact * (1 - p_exact) / R)
+    assert np.all(np.abs(freq - p_exact) < 4 * sd + 1e-12)
+
+
+def test_run_generators_independent_of_order():
+    a = run_rng(1, 5).random(3)
+    _ = run_rng(1, 4).random(3)
+    np.testing.assert_array_equal(a, run_rng(1, 5).random(3))
+    assert not np.array_equal(a, run_rng(1, 6).random(3))
