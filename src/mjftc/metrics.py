@@ -39,8 +39,11 @@ def settling_time(t, y, ref=0.0, band=0.02):
 
 def rms(y, axis=0):
     """Root mean square, ignoring NaN."""
+    import warnings
+
     y = np.asarray(y, float)
-    with np.errstate(invalid="ignore"):
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", RuntimeWarning)  # all-NaN window -> NaN, reported as null
         return np.sqrt(np.nanmean(y**2, axis=axis))
 
 

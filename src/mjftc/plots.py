@@ -25,7 +25,7 @@ def save(fig, path: Path) -> Path:
     import io
 
     buf = io.BytesIO()
-    fig.savefig(buf, format="png", dpi=110, bbox_inches="tight")
+    fig.savefig(buf, format="png", dpi=100)
     plt.close(fig)
     atomic_write_bytes(Path(path), buf.getvalue())
     return Path(path)
@@ -33,7 +33,7 @@ def save(fig, path: Path) -> Path:
 
 def fig_modes(series: Series, title="Fig. 5: system mode r(t)"):
     """Mode path as a step plot (modes 1..N)."""
-    fig, ax = plt.subplots(figsize=(7, 2.8))
+    fig, ax = plt.subplots(figsize=(7, 2.8), layout="constrained")
     label, res, q = series[0]
     N = res.problem.system.n_modes
     ax.step(res.t, res.mode[q] + 1, where="post", color="C0", label=f"r(t), {label}")
@@ -51,7 +51,8 @@ def fig_estimates(series: Series, title="Fig. 6: faults/disturbance g and estima
     """g (true) and ĝ of every series, one panel per channel."""
     res0 = series[0][1]
     r = res0.g.shape[2]
-    fig, axes = plt.subplots(r, 1, figsize=(7, 2.3 * r), sharex=True, squeeze=False)
+    fig, axes = plt.subplots(r, 1, figsize=(7, 2.3 * r), sharex=True, squeeze=False,
+                             layout="constrained")
     for c in range(r):
         ax = axes[c, 0]
         ax.plot(res0.t, res0.g[series[0][2], :, c], "k-", lw=2.0, label=f"g{c + 1} (true)")
@@ -72,7 +73,8 @@ def fig_states(series: Series, which: str, title: str):
     sysm = res0.problem.system
     k = res0.problem.second_order.k
     idx = range(k) if which == "x1" else range(k, 2 * k)
-    fig, axes = plt.subplots(k, 1, figsize=(7, 2.2 * k), sharex=True, squeeze=False)
+    fig, axes = plt.subplots(k, 1, figsize=(7, 2.2 * k), sharex=True, squeeze=False,
+                             layout="constrained")
     for a, i in enumerate(idx):
         ax = axes[a, 0]
         for j, (label, res, q) in enumerate(series):

@@ -151,16 +151,22 @@ def _gains(sc: Scenario, system: MarkovJumpSystem) -> ObserverGains:
 
         g = design_cached(sc, system)
         return g.with_zeta(0.0) if ob.law == "conventional" else g
-    from .design.poles import default_poles, place_observer
+    from .design.cache import cache_get, cache_put, design_key
 
-    poles = (ob.poles if ob.poles is not None else
-             default_poles(system.n, system.r, ob.zeta, 1.0 / sc.simulation.control_rate))
-    from .errors import DesignInfeasible
+    key = design_key(sc, "poles")
+    g = cache_get(key, system)
+    if g is None:
+        from .design.poles import default_poles, place_observer
+        from .errors import DesignInfeasible
 
-    try:
-        return place_observer(system, poles, ob.zeta, ob.Lambda).with_zeta(zeta)
-    except DesignInfeasible as exc:
-        raise ScenarioError(str(exc)) from None
+        poles = (ob.poles if ob.poles is not None else
+                 default_poles(system.n, system.r, ob.zeta, 1.0 / sc.simulation.control_rate))
+        try:
+            g = place_observer(system, poles, ob.zeta, ob.Lambda)
+        except DesignInfeasible as exc:
+            raise ScenarioError(str(exc)) from None
+        cache_put(key, g)
+    return g.with_zeta(zeta)
 
 
 def build_problem(sc: Scenario, gains: ObserverGains | None = None) -> Problem:

@@ -63,20 +63,20 @@ class MarkovJumpSystem:
         A, B, C, F = self.A, self.B, self.C, self.F
         for name, M in (("A", A), ("B", B), ("C", C), ("F", F)):
             if M.ndim != 3 or M.shape[0] != N:
-                raise ScenarioError(f"model.{name}: expected one matrix per mode ({N} modes), "
+                raise ScenarioError(f"plant.{name}: expected one matrix per mode ({N} modes), "
                                     f"got an array of shape {M.shape}")
             if not np.all(np.isfinite(M)):
-                raise ScenarioError(f"model.{name}: entries must be finite")
+                raise ScenarioError(f"plant.{name}: entries must be finite")
         n = A.shape[1]
         checks = (("A", A.shape[1:], (n, n)), ("B", B.shape[1:2], (n,)),
                   ("C", C.shape[2:], (n,)), ("F", F.shape[1:2], (n,)))
         for name, got, want in checks:
             if tuple(got) != want:
-                raise ScenarioError(f"model.{name}: shape {M_shape(name, A, B, C, F)} does not "
-                                    f"fit n = {n} states; expected per-mode {name} with "
-                                    f"{'n x n' if name == 'A' else 'n rows' if name in 'BF' else 'n columns'}")
+                need = {"A": "n x n", "B": "n rows", "F": "n rows", "C": "n columns"}[name]
+                raise ScenarioError(f"plant.{name}: shape {M_shape(name, A, B, C, F)} does not "
+                                    f"fit n = {n} states; give per-mode {name} with {need}")
         if len(self.state_names) != n:
-            raise ScenarioError(f"model.states: {len(self.state_names)} names for {n} states; "
+            raise ScenarioError(f"plant.states: {len(self.state_names)} names for {n} states; "
                                 "give one name per state")
 
     # sizes -------------------------------------------------------------------------------

@@ -1,0 +1,52 @@
+"""A small on-disk cache of designed gains, keyed by what the design depends on.
+
+Designs are deterministic functions of the plant, the mode generator, the observer section
+and the sample rate; re-computing them costs little but importing their tools can cost a
+second per process (scipy.signal, cvxpy). Entries live in ``$MJFTC_CACHE`` or
+``~/.cache/mjftc/gains/``, are written atomically, and a damaged entry is ignored.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import os
+from pathlib import Path
+
+from ..estimation.gains import ObserverGains, gains_from_json
+
+__all__ = ["design_key", "cache_get", "cache_put", "cache_dir"]
+
+VERSION = 1
+
+
+def cache_dir() -> Path:
+    return Path(os.environ.get("MJFTC_CACHE") or Path.home() / ".cache" / "mjftc" / "gains")
+
+
+def design_key(scenario, method: str, extra: dict | None = None) -> str:
+    """Hash of the scenario sections a design depends on (and of ``extra``)."""
+    d = scenario.model_dump(mode="json", include={"plant", "markov", "observer"})
+    d["control_rate"] = scenario.simulation.control_rate
+    d["method"], d["version"], d["extra"] = method, VERSION, extra or {}
+    blob = json.dumps(d, sort_keys=True, separators=(",", ":"))
+    return hashlib.sha256(blob.encode()).hexdigest()[:32]
+
+
+def cache_get(key: str, system) -> ObserverGains | None:
+    path = cache_dir() / f"{key}.json"
+    try:
+        g = gains_from_json(json.loads(path.read_text()))
+        g.check_fits(system)
+        return g
+    except Exception:  # missing or damaged entry: recompute
+        return None
+
+
+def cache_put(key: str, gains: ObserverGains) -> None:
+    from ..io import atomic_write_text
+
+    try:
+        atomic_write_text(cache_dir() / f"{key}.json", json.dumps(gains.to_json()))
+    except OSError:
+        pass  # a read-only home is no reason to fail a design

@@ -1,0 +1,195 @@
+"""The command line: outputs of simulate/reproduce, exact repeat, and one-line bad input."""
+
+import json
+import shutil
+import subprocess
+import sys
+
+import numpy as np
+import pandas as pd
+import pytest
+from typer.testing import CliRunner
+
+from mjftc.cli import app
+
+runner = CliRunner()
+
+
+def run(*args):
+    return runner.invoke(app, [str(a) for a in args])
+
+
+def test_scenarios_and_show():
+    r = run("scenarios")
+    assert r.exit_code == 0 and "paper" in r.stdout
+    r = run("show", "paper")
+    assert r.exit_code == 0
+    import tomllib
+
+    d = tomllib.loads(r.stdout)
+    assert d["controller"]["p"] == 7 and d["simulation"]["control_rate"] == 1000.0
+    assert "z2_floor" in d["controller"]  # every default written out
+
+
+def test_simulate_writes_everything_and_repeats_exactly(tmp_path):
+    out = tmp_path / "run"
+    r = run("simulate", "paper", "--out", out, "--seed", 3, "--horizon", 2.0)
+    assert r.exit_code == 0, r.stderr
+    df = pd.read_csv(out / "trajectory.csv")
+    names = ["phi", "theta", "psi", "p", "q", "r"]
+    want = (["t", "mode"] + [f"x:{s}" for s in names] + [f"xhat:{s}" for s in names]
+            + [f"g:{k}" for k in (1, 2, 3)] + [f"ghat:{k}" for k in (1, 2, 3)]
+            + [f"u:{k}" for k in (1, 2, 3)])
+    assert list(df.columns) == want
+    assert len(df) == 2001 and df["mode"].between(1, 4).all()
+    m = json.loads((out / "metrics.json").read_text())
+    assert m["diverged"] is False and m["seed"] == 3
+    for key in ("states", "tracking_error", "state_estimation_error", "fault_estimation_error",
+                "control", "modes"):
+        assert key in m
+    assert abs(sum(m["modes"]["time_in_mode"].values()) - 2.0) < 1e-9
+    for f in ("fig5_modes", "fig6_fault_estimates", "fig7_attitude", "fig8_rates"):
+        assert (out / "figures" / f"{f}.png").stat().st_size > 10_000
+    out2 = tmp_path / "again"
+    r = run("simulate", out / "scenario.toml", "--out", out2)
+    assert r.exit_code == 0, r.stderr
+    assert (out / "trajectory.csv").read_text() == (out2 / "trajectory.csv").read_text()
+
+
+def test_gains_file_is_honoured_and_copied(tmp_path):
+    out = tmp_path / "a"
+    assert run("simulate", "paper", "--out", out, "--horizon", 0.5).exit_code == 0
+    text = (tmp_path / "a" / "scenario.toml").read_text()
+    text = text.replace('design = "poles"', 'design = "file"\ngains_file = "../a/gains.json"')
+    sc = tmp_path / "sc" / "s.toml"
+    sc.parent.mkdir()
+    sc.write_text(text)
+    r = run("simulate", sc, "--out", tmp_path / "b")
+    assert r.exit_code == 0, r.stderr
+    a = pd.read_csv(tmp_path / "a" / "trajectory.csv")
+    b = pd.read_csv(tmp_path / "b" / "trajectory.csv")
+    np.testing.assert_array_equal(a.values, b.values)
+
+
+def _scenario(tmp_path, edit, name="s.toml"):
+    text = run("show", "paper").stdout
+    text = edit(text)
+    p = tmp_path / name
+    p.write_text(text)
+    return p
+
+
+BAD = {
+    "missing_file": (lambda tp: tp / "nope.toml", "not found"),
+    "invalid_toml": (lambda tp: _w(tp, "x = [1,"), "invalid TOML"),
+    "unknown_key": (lambda tp: _scenario(tp, lambda t: t.replace("[controller]\n",
+                                                                 "[controller]\ngamam = 2.0\n")),
+                    "did you mean 'gamma'"),
+    "matrix_shape": (lambda tp: _scenario(tp, lambda t: t.replace(
+        'kind = "quadrotor"', 'kind = "matrices"\nA = [[0.0, 1.0], [0.0, 0.0]]\nB = [[1.0]]\n'
+        'C = [[1.0, 0.0]]\nF = [[0.0], [1.0]]')), "plant.B.*does not fit"),
+    "non_finite": (lambda tp: _scenario(tp, lambda t: t.replace("horizon = 10.0",
+                                                                "horizon = inf")), "horizon"),
+    "generator_row": (lambda tp: _scenario(tp, lambda t: t.replace("-0.36", "-0.5")),
+                      "row 1 sums to"),
+    "p_q": (lambda tp: _scenario(tp, lambda t: t.replace("p = 7", "p = 8")), "odd"),
+    "gamma": (lambda tp: _scenario(tp, lambda t: t.replace("gamma = 2.0", "gamma = 1.2")),
+              "must exceed p/q"),
+    "rate": (lambda tp: _scenario(tp, lambda t: t.replace("control_rate = 1000.0",
+                                                          "control_rate = 0.0")), "control_rate"),
+    "substeps": (lambda tp: _scenario(tp, lambda t: t.replace("substeps = 1", "substeps = 0")),
+                 "substeps"),
+    "horizon": (lambda tp: _scenario(tp, lambda t: t.replace("horizon = 10.0", "horizon = -1.0")),
+                "horizon"),
+    "initial_mode": (lambda tp: _scenario(tp, lambda t: t.replace("initial_mode = 1",
+                                                                  "initial_mode = 5")),
+                     "out of range"),
+    "unknown_name": (lambda tp: "papr", "did you mean 'paper'"),
+    "gains_shape": (lambda tp: _scenario(tp, lambda t: t.replace(
+        'design = "poles"', f'design = "file"\ngains_file = "{_gains(tp)}"')), "shape"),
+    "expression": (lambda tp: _scenario(tp, lambda t: t.replace('"fa + w"', '"fa + ww"', 1)),
+                   "did you mean 'w'"),
+}
+
+
+def _w(tp, text):
+    p = tp / "bad.toml"
+    p.write_text(text)
+    return p
+
+
+def _gains(tp):
+    g = {"format": "mjftc-gains/1", "Lambda": [[1.0]], "zeta": 1.0,
+         "modes": [{"mode": i + 1, "L": [[1.0]], "T": [[1.0]]} for i in range(4)]}
+    p = tp / "g.json"
+    p.write_text(json.dumps(g))
+    return p
+
+
+@pytest.mark.parametrize("case", sorted(BAD))
+def test_bad_input_one_line_exit_2_nothing_written(tmp_path, case):
+    make, words = BAD[case]
+    src = make(tmp_path)
+    out = tmp_path / "out"
+    r = run("simulate", src, "--out", out)
+    assert r.exit_code == 2, (r.stdout, r.stderr)
+    lines = r.stderr.strip().splitlines()
+    assert len(lines) == 1, r.stderr
+    import re
+
+    assert re.search(words, lines[0]), lines[0]
+    assert "Traceback" not in r.stderr
+    assert not out.exists()
+    assert not any(p.name.startswith(".out.") for p in tmp_path.iterdir())
+
+
+def test_divergence_writes_partial_results_and_flags(tmp_path):
+    src = _scenario(tmp_path, lambda t: t.replace("divergence_bound = 1000000.0",
+                                                  "divergence_bound = 0.3"))
+    out = tmp_path / "out"
+    r = run("simulate", src, "--out", out)
+    assert r.exit_code == 1
+    assert "diverged at t =" in r.stderr and len(r.stderr.strip().splitlines()) == 1
+    m = json.loads((out / "metrics.json").read_text())
+    assert m["diverged"] is True
+    df = pd.read_csv(out / "trajectory.csv")
+    assert df["x:phi"].notna().sum() > 0 and df["x:phi"].isna().sum() > 0
+
+
+def test_reproduce_meets_the_paper_run_targets(tmp_path):
+    """Section 4 run: |phi|, |theta|, |psi| < 0.02 rad for t > 3 s, and RMS(g - ghat) over
+    [3, 10] s below 10 % of RMS(g) in every channel."""
+    out = tmp_path / "r"
+    r = run("reproduce", "--out", out)
+    assert r.exit_code == 0, r.stderr
+    df = pd.read_csv(out / "paper" / "trajectory.csv")
+    late = df["t"] > 3.0
+    for s in ("phi", "theta", "psi"):
+        assert df.loc[late, f"x:{s}"].abs().max() < 0.02, s
+    late = df["t"] >= 3.0
+    for k in (1, 2, 3):
+        e = df.loc[late, f"g:{k}"] - df.loc[late, f"ghat:{k}"]
+        g = df.loc[late, f"g:{k}"]
+        assert np.sqrt((e**2).mean()) < 0.1 * np.sqrt((g**2).mean()), k
+
+
+@pytest.mark.skipif(shutil.which("mjftc") is None, reason="console script not installed")
+def test_console_script_bad_input_has_no_traceback(tmp_path):
+    p = subprocess.run(["mjftc", "simulate", "nope.toml", "--out", str(tmp_path / "o")],
+                       capture_output=True, text=True)
+    assert p.returncode == 2 and "Traceback" not in p.stderr
+    assert p.stderr.strip().count("\n") == 0
+
+
+def test_python_api(tmp_path):
+    import mjftc
+
+    sc = mjftc.load_scenario("paper")
+    res = mjftc.simulate(sc, seed=2, horizon=0.5)
+    df = res.to_pandas()
+    assert df.shape == (501, 23)
+    paths = res.plot(tmp_path / "figs")
+    assert len(paths) == 4 and all(p.exists() for p in paths)
+    with pytest.raises(mjftc.UsageError):
+        mjftc.simulate(sc, runs=0)
+    assert sys.modules["mjftc"].__version__
