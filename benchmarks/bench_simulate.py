@@ -104,10 +104,11 @@ def main():
     mm, mp = statistics.median(tm), statistics.median(tp)
     print("| what | median [s] |")
     print("|---|---|")
-    print(f"| mjftc kernel, one 10 s run at 1 kHz, RK4 (first call incl. cache load: {first:.2f} s) | {mm:.4f} |")
+    print(f"| mjftc kernel, one 10 s run, 1 kHz, RK4 (first call: {first:.2f} s) | {mm:.4f} |")
     print(f"| python-control input_output_response, same closed loop (RK45) | {mp:.3f} |")
     print(f"| ratio python-control / mjftc | {mp / mm:.0f}x |")
-    print(f"| `mjftc simulate paper` process start to files written (warm cache) | {statistics.median(proc):.2f} |")
+    print(f"| `mjftc simulate paper`, process start to files written (warm) | "
+          f"{statistics.median(proc):.2f} |")
     print(f"\nmax |angle| for t > 3 s: mjftc {np.abs(res.x[0][late, :3]).max():.4f} rad, "
           f"python-control continuous-time loop {np.abs(x_pc[late, :3]).max():.4f} rad")
     return 0

@@ -193,3 +193,20 @@ def test_python_api(tmp_path):
     with pytest.raises(mjftc.UsageError):
         mjftc.simulate(sc, runs=0)
     assert sys.modules["mjftc"].__version__
+
+
+def test_system_not_in_second_order_form_is_one_clear_line(tmp_path):
+    src = _scenario(tmp_path, lambda t: t.replace(
+        'kind = "quadrotor"', 'kind = "matrices"\nA = [[-1.0, 0.5], [0.0, -2.0]]\n'
+        'B = [[0.0], [1.0]]\nC = [[1.0, 0.0], [0.0, 1.0]]\nF = [[0.0], [1.0]]').replace(
+        '[initial]\nx = [', '[initial]\nx = [0.1, 0.0]\nxx = [').replace(
+        'g = [\n    "fa + w",\n    "fa + w",\n    "w",\n]', 'g = ["w"]').replace(
+        'f = [\n    "nl",\n    "nl",\n    "nl",\n]', 'f = ["nl"]'))
+    text = src.read_text()
+    import re
+
+    text = re.sub(r"xx = \[[^\]]*\]\n", "", text)
+    src.write_text(text)
+    r = run("simulate", src, "--out", tmp_path / "o")
+    assert r.exit_code == 2, r.stdout + r.stderr
+    assert "second-order form" in r.stderr and len(r.stderr.strip().splitlines()) == 1

@@ -1,11 +1,10 @@
 """The sampled-data engine against independent integrations (scipy expm, solve_ivp)."""
 
 import numpy as np
-import pytest
 import scipy.integrate
 import scipy.linalg
-
 from conftest import matrices_scenario
+
 from mjftc.model.markov import ModePath
 from mjftc.setup import build_problem
 from mjftc.sim.engine import simulate_problem

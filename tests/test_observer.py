@@ -2,8 +2,8 @@
 
 import numpy as np
 import pytest
-
 from conftest import matrices_scenario
+
 from mjftc.design.poles import place_observer
 from mjftc.estimation.adaptive import error_matrix, sampled_error_matrix
 from mjftc.setup import build_problem, build_system

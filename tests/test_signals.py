@@ -68,8 +68,10 @@ def exprs(depth):
     sub = exprs(depth - 1)
     return st.one_of(
         atoms,
-        st.tuples(sub, st.sampled_from(["+", "-", "*"]), sub).map(lambda x: f"({x[0]} {x[1]} {x[2]})"),
-        st.tuples(st.sampled_from(["sin", "cos", "tanh", "abs"]), sub).map(lambda x: f"{x[0]}({x[1]})"),
+        st.tuples(sub, st.sampled_from(["+", "-", "*"]), sub).map(
+            lambda x: f"({x[0]} {x[1]} {x[2]})"),
+        st.tuples(st.sampled_from(["sin", "cos", "tanh", "abs"]), sub).map(
+            lambda x: f"{x[0]}({x[1]})"),
         sub.map(lambda s: f"-{s}"),
     )
 

@@ -25,8 +25,9 @@ bounded (2 - p/q > 0); the second part (only present when chi > 0) and the facto
 reaching term (37) are regularised as |z2|_d^(1-p/q) = (z2^2 + d^2)^((1-p/q)/2) <= d^(1-p/q),
 d = ``z2_floor``. (Dropping that factor from the reaching term instead leaves
 s' = (p/q) k2^-1 |z2|^(p/q-1) (-epsilon s): the surface is then barely attractive near z2 = 0
-and a residual of 1 % of g keeps the attitude 0.1-0.2 rad off in the paper scenario.) Eq. (36)'s missing factor gamma (from
-differentiating sig(z1)^gamma) is restored. So u is bounded for every state, z2 = 0 included.
+and a residual of 1 % of g keeps the attitude 0.1-0.2 rad off in the paper scenario.)
+Eq. (36)'s missing factor gamma (from differentiating sig(z1)^gamma) is restored.
+So u is bounded for every state, z2 = 0 included.
 With eta = 0 (the paper: no switching term) convergence is to a neighbourhood set by the
 estimation residual F e_g (NOTES.md item 7).
 
@@ -76,7 +77,7 @@ class ControlParams:
 def _axes(v, k, name):
     from ..errors import ScenarioError
 
-    a = np.broadcast_to(np.asarray(v, dtype=float), (k,)) if np.ndim(v) == 0 else np.asarray(v, float)
+    a = np.full(k, float(v)) if np.ndim(v) == 0 else np.asarray(v, float)
     if a.shape != (k,):
         raise ScenarioError(f"controller.{name}: {len(a)} values for {k} axes; give one per "
                             "axis or a single number")

@@ -85,7 +85,7 @@ def discretize_observer(A, B, C, F, L, K, zeta, Ts):
 def sampled_error_matrix(A, B, C, F, L, K, zeta, Ts):
     """Per mode, the sampled error map Phi_i - Ge_i [C_i 0] (N, n+r, n+r)."""
     Phi, _, Ge = discretize_observer(A, B, C, F, L, K, zeta, Ts)
-    N, n = A.shape[0], A.shape[1]
+    N = A.shape[0]
     Ca = np.concatenate([C, np.zeros((N, C.shape[1], F.shape[2]))], axis=2)
     return Phi - Ge @ Ca
 

@@ -114,7 +114,7 @@ def gains_from_json(data, where: str = "gains") -> ObserverGains:
         if not isinstance(md, dict) or "L" not in md or "T" not in md:
             raise GainsError(f"{w}: each mode needs 'L' and 'T' matrices")
         if md.get("mode", k + 1) != k + 1:
-            raise GainsError(f"{w}.mode: {md.get('mode')!r}; modes must be listed 1, 2, ... in order")
+            raise GainsError(f"{w}.mode: {md.get('mode')!r}; list the modes 1, 2, ... in order")
         Ls.append(_matrix(md["L"], f"{w}.L"))
         Ts.append(_matrix(md["T"], f"{w}.T"))
         if "Q" in md:

@@ -53,7 +53,8 @@ class Program:
 
 class _Compiler(ast.NodeVisitor):
     def __init__(self, where: str, text: str, signals: dict, params: list[str], prog: Program):
-        self.where, self.text, self.signals, self.params, self.p = where, text, signals, params, prog
+        self.where, self.text, self.signals = where, text, signals
+        self.params, self.p = params, prog
         self.depth = 0
 
     def fail(self, what: str) -> ScenarioError:
@@ -371,7 +372,7 @@ def eval_program(code, consts, start, stop, cstart, t, params):
 
 @numba.njit(cache=True, error_model="numpy")
 def eval_programs(code, consts, starts, cstarts, first, last, t, params, out):
-    """Evaluate programs ``first..last-1`` at each time of ``t`` into ``out[len(t), last-first]``."""
+    """Evaluate programs ``first..last-1`` at each time ``t[i]`` into ``out[i, :]``."""
     for i in range(t.size):
         for j in range(first, last):
             out[i, j - first] = eval_program(code, consts, starts[j], starts[j + 1],
