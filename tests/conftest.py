@@ -1,10 +1,12 @@
 import os
+import tempfile
 
 import matplotlib
 import pytest
 
 matplotlib.use("Agg")
-os.environ.setdefault("MJFTC_CACHE", os.path.join(os.path.dirname(__file__), ".cache"))
+# designs cached by the tests go to a private temporary directory, never the user's cache
+os.environ.setdefault("MJFTC_CACHE", tempfile.mkdtemp(prefix="mjftc-test-cache-"))
 
 
 @pytest.fixture
