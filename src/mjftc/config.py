@@ -129,6 +129,9 @@ class Observer(_Strict):
     Lambda: float = Field(1.0, gt=0, description="scale of Lambda = Lambda * I")
     lmi_margin: float = Field(1e-3, ge=0)
     lmi_decay: float = Field(0.0, ge=0, description="1/s")
+    lmi_max_decay: bool = Field(True, description="design = 'lmi': maximise the decay rate")
+    lmi_lambda: float = Field(1000.0, gt=0, description="design = 'lmi': fastest fault-channel "
+                              "rate Lambda_scale (1/s) that sets Lambda (design/lmi.py)")
 
     @model_validator(mode="after")
     def _file(self):

@@ -1,0 +1,150 @@
+"""``mjftc design`` (Theorem 1 gains) and ``mjftc verify`` (independent certificate).
+
+Exit codes. design: 0 gains written, 1 infeasible (nothing written), 2 bad input.
+verify: 0 certified, 1 not certified, 2 bad input. Bad input is one line on stderr.
+"""
+
+from __future__ import annotations
+
+import functools
+import json
+from pathlib import Path
+from typing import Annotated
+
+import numpy as np
+import typer
+
+from .errors import MjftcError, UsageError
+
+__all__ = ["register", "design_command", "verify_command", "plot_second_moment"]
+
+
+def _guarded(fn):
+    @functools.wraps(fn)
+    def wrapper(*a, **kw):
+        try:
+            return fn(*a, **kw)
+        except MjftcError as exc:
+            typer.echo(f"error: {exc}", err=True)
+            raise typer.Exit(exc.exit_code) from None
+
+    return wrapper
+
+
+def _load(scenario: str):
+    from .config import resolve_scenario
+    from .setup import build_system
+
+    sc = resolve_scenario(scenario)
+    return sc, build_system(sc)
+
+
+def design_command(
+    scenario: Annotated[str, typer.Argument(help="TOML path or packaged scenario name")],
+    out: Annotated[Path, typer.Option("--out", "-o", help="gains JSON file to write")],
+    solver: Annotated[str, typer.Option(help="clarabel | scs | cvxopt | mosek")] = "clarabel",
+    margin: Annotated[float | None, typer.Option(
+        help="margin of the strict LMIs (default: observer.lmi_margin)")] = None,
+    decay: Annotated[float | None, typer.Option(
+        help="decay rate alpha, 1/s (default: observer.lmi_decay)")] = None,
+    max_decay: Annotated[bool, typer.Option("--max-decay",
+                                            help="bisect for the largest alpha")] = False,
+):
+    """Design observer gains from Theorem 1 (eq. (42)) and write them with their certificate."""
+    from .design.lmi import _solver_name, design_lmi
+    from .estimation.gains import save_gains
+
+    _solver_name(solver)
+    if margin is not None and not (np.isfinite(margin) and margin >= 0):
+        raise UsageError(f"--margin {margin!r}: must be a finite number >= 0")
+    if decay is not None and not (np.isfinite(decay) and decay >= 0):
+        raise UsageError(f"--decay {decay!r}: must be a finite number >= 0 (1/s)")
+    if decay is not None and max_decay:
+        raise UsageError("--decay and --max-decay exclude each other; give one")
+    if out.exists() and out.is_dir():
+        raise UsageError(f"--out {str(out)!r} is a directory; give a file name")
+    sc, system = _load(scenario)
+    ob = sc.observer
+    Ts = 1.0 / sc.simulation.control_rate
+    g = design_lmi(system, zeta=ob.zeta, Lambda_scale=ob.lmi_lambda, solver=solver,
+                   margin=ob.lmi_margin if margin is None else margin,
+                   decay=ob.lmi_decay if decay is None else decay, max_decay=max_decay, Ts=Ts)
+    save_gains(g, out)
+    d = g.design
+    typer.echo(f"wrote {out}: solver {d['solver']} ({d['status']}), "
+               f"solve {d['solve_time_s']:.3f} s,"
+               f" alpha {d['alpha']:.4g} 1/s, mean-square abscissa {d['ms_abscissa']:.4g} 1/s")
+
+
+def plot_second_moment(sc, system, gains, out_dir: Path) -> Path:
+    """PNG of the exact E||eps(t)||^2 over the scenario horizon (eqs. (27), (*) of certify)."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from .design.certify import error_second_moments
+    from .plots import save
+
+    n, r, N = system.n, system.r, system.n_modes
+    x0 = np.zeros(n) if sc.initial.x is None else np.asarray(sc.initial.x, float)
+    xh0 = np.zeros(n) if sc.initial.xhat is None else np.asarray(sc.initial.xhat, float)
+    gh0 = np.zeros(r) if sc.initial.ghat is None else np.asarray(sc.initial.ghat, float)
+    # g(0) is taken as 0 (a fault-free start): eps0 = [x0 - xhat0; -ghat0]
+    eps0 = np.concatenate([x0 - xh0, -gh0])
+    if not np.any(eps0):
+        eps0 = np.concatenate([np.full(n, 0.1), np.zeros(r)])
+    p0 = np.zeros(N)
+    p0[sc.markov.initial_mode - 1] = 1.0
+    t = np.linspace(0.0, sc.simulation.horizon, 401)
+    X = error_second_moments(system, gains, eps0, p0, t)
+    fig, ax = plt.subplots(figsize=(7, 4))
+    ax.semilogy(t, np.einsum("kii->k", X[:, :n, :n]), label="E||e||^2 (state error)")
+    tot = np.einsum("kii->k", X)
+    floor = max(float(np.max(tot)), 1e-300) * 1e-8
+    ax.semilogy(t, np.maximum(np.einsum("kii->k", X[:, n:, n:]), floor),
+                label="E||e_g||^2 (fault error)")
+    ax.semilogy(t, tot, "k--", label="E||eps||^2 (total)")
+    ax.set_ylim(bottom=floor)
+    ax.set_xlabel("time t (s)")
+    ax.set_ylabel("second moment (rad^2, (rad/s)^2, (N m)^2)")
+    ax.set_title(f"Exact mean-square error, scenario {sc.name} (Theorem 1 / Definition 1)")
+    ax.legend()
+    ax.grid(True, which="both", alpha=0.3)
+    path = Path(out_dir) / "second_moment.png"
+    save(fig, path)
+    return path
+
+
+def verify_command(
+    scenario: Annotated[str, typer.Argument(help="TOML path or packaged scenario name")],
+    gains: Annotated[Path, typer.Option("--gains", "-g", help="gains JSON file")],
+    as_json: Annotated[bool, typer.Option("--json", help="print the certificate as JSON")] = False,
+    plot: Annotated[Path | None, typer.Option(
+        help="directory for a PNG of the exact E||eps(t)||^2")] = None,
+):
+    """Certify gains independently: eigenvalues, exact mean-square stability, LMI residuals."""
+    from .design.certify import certify
+    from .estimation.gains import load_gains
+
+    if plot is not None and plot.exists() and not plot.is_dir():
+        raise UsageError(f"--plot {str(plot)!r} is a file; give a directory")
+    sc, system = _load(scenario)
+    g = load_gains(gains, system)
+    cert = certify(system, g, Ts=1.0 / sc.simulation.control_rate)
+    if plot is not None:
+        p = plot_second_moment(sc, system, g, plot)
+        if not as_json:
+            typer.echo(f"wrote {p}")
+    if as_json:
+        typer.echo(json.dumps(cert.to_json(), indent=1))
+    else:
+        typer.echo(cert.table())
+    if not cert.certified:
+        raise typer.Exit(1)
+
+
+def register(app: typer.Typer) -> None:
+    """Add ``design`` and ``verify`` to the main app."""
+    app.command("design")(_guarded(design_command))
+    app.command("verify")(_guarded(verify_command))

@@ -1,0 +1,446 @@
+"""Observer gains from Theorem 1 (eq. (42)), all modes jointly, in cvxpy.
+
+Reading of (42) used here (NOTES items 3, 4, 8)
+-----------------------------------------------
+The printed (42) and its proof (43)-(51) are not consistent as printed (a missing factor
+zeta in Phi_12 and Phi_22, I where B_i is needed in Phi_13, and a first condition
+``sum_j pi_ij (-O_j) <= -O`` with O > 0 that no generator with a stationary distribution q
+can satisfy: weighting row i by q_i and summing gives 0 <= -O). We therefore re-derive the
+conditions from the Lyapunov function (43) restricted to its quadratic part,
+
+    V_i = e^T Q_i e + (1/zeta) e_g^T Lambda^{-1} e_g,                                (43)
+
+along the *actual* error dynamics of this project (e = x - xhat, e_g = g - ghat, sign "+"
+in (28), NOTES item 4):
+
+    e'   = (A_i - L_i C_i) e + F_i e_g + B_i e_f,
+    e_g' = g' - Lambda T_i C_i (e + zeta e').
+
+With the equality ``F_i^T Q_i = T_i C_i`` (41) and the Young bound (45) with O_i > 0,
+rho > 0 for the g' term, the generator is LV_i <= eta^T Phi_i eta + (rho/zeta) g'^T
+Lambda^{-1} O_i^{-1} Lambda^{-1} g', eta = [e; e_g; e_f], with
+
+    Phi_11 = He(Q_i A_i - Y_i C_i) + sum_j pi_ij Q_j + k_i M_f + a_f m_i I + 2 alpha Q_i
+    Phi_12 = (1 - 1/zeta) Q_i F_i - (Q_i A_i - Y_i C_i)^T F_i
+    Phi_13 = Q_i B_i + (b_f m_i - k_i)/2 B_i
+    Phi_22 = -2 F_i^T Q_i F_i + O_i / (zeta rho)
+    Phi_23 = -F_i^T Q_i B_i
+    Phi_33 = -m_i I,
+
+Y_i = Q_i L_i (the linearisation of NOTES item 8) and sum_j pi_ij Lambda^{-1} = 0. At
+zeta = 1 this is the paper's (42) with the missing factors restored and I -> B_i. Lambda
+cancels from every term, so **the LMIs certify the gains for every Lambda > 0**: Lambda is
+chosen afterwards by a documented rule. Because Q_i's scale is arbitrary (below), a literal
+Lambda = Lambda_scale * I would mean nothing; the rule normalises by Q:
+
+    Lambda = lambda I,   lambda = Lambda_scale / (zeta^2 max_i lambda_max(F_i^T Q_i F_i)),
+
+which puts the fastest eigenvalue of the fault block -zeta Lambda T_i C_i F_i =
+-zeta Lambda F_i^T Q_i F_i of the error matrix at -Lambda_scale / zeta (1/s). With
+Lambda_scale = 1 that is the -1/zeta of :func:`mjftc.design.poles.default_poles`, where the
+FAFE derivative term cancels the lag of the fault channel; without the normalisation
+(Lambda = I) the fault channel runs at about -zeta F^T Q F ~ -1e4 1/s, which the 1 ms
+sampled observer cannot follow (sampled spectral radius ~ 15).
+
+The e_f block. In this project f(t) is known and time-only, so e_f = f(x) - f(xhat) = 0 and
+the sound reading drops the third block row/column (``nonlinearity=None``, the default):
+the LMI is then exactly the coupled Lyapunov inequality of the linear error dynamics that
+:func:`mjftc.design.certify.certify` recomputes. For a state-dependent f(x) acting through
+B_i, pass ``nonlinearity=Nonlinearity(M_f, a_f, b_f)``: the one-sided Lipschitz condition
+(Assumption 1, read as e^T B_i e_f <= e^T M_f e) and quadratic inner-boundedness
+(Assumption 2, ||e_f||^2 <= a_f ||e||^2 + b_f e^T B_i e_f) enter through the S-procedure
+multipliers k_i >= 0, m_i > 0 of (47) as decision variables (with the paper's fixed
+k = m = 0.5 the LMIs are infeasible for this plant in SI units, NOTES item 8).
+
+Strictness and scale: the LMIs are homogeneous in (Q, Y, T, O, k, m), so Q_i >= I fixes the
+scale and Phi_i <= -margin I, O_i >= margin I make the strict inequalities explicit. The
+objective keeps the solution well conditioned: minimise sum_i (tr Q_i + ||Y_i||_F) / n.
+The decay option adds 2 alpha Q_i to Phi_11 (LV <= -2 alpha e^T Q e).
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import os
+import time
+import warnings
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from ..errors import DesignInfeasible, GainsError, UsageError
+from ..estimation.gains import ObserverGains
+
+__all__ = ["Nonlinearity", "SOLVERS", "check_preconditions", "design_lmi", "design_cached",
+           "cache_dir", "theorem1_phi"]
+
+#: accepted solver names -> (cvxpy name, how to install)
+SOLVERS = {
+    "clarabel": ("CLARABEL", "pip install clarabel"),
+    "scs": ("SCS", "pip install scs"),
+    "cvxopt": ("CVXOPT", "pip install cvxopt"),
+    "mosek": ("MOSEK", "pip install mosek (and a MOSEK licence)"),
+}
+CACHE_VERSION = "lmi-1"
+
+
+@dataclass(frozen=True)
+class Nonlinearity:
+    """Constants of Assumptions 1-2 for a state-dependent f acting through B_i.
+
+    ``M_f`` (n, n) symmetric: one-sided Lipschitz, e^T B_i (f(x) - f(xhat)) <= e^T M_f e.
+    ``a_f``, ``b_f``: quadratic inner-boundedness ||e_f||^2 <= a_f ||e||^2 + b_f e^T B_i e_f.
+    """
+
+    M_f: np.ndarray
+    a_f: float
+    b_f: float = 0.0
+
+
+def _solver_name(solver: str) -> str:
+    import cvxpy as cp
+
+    key = str(solver).lower()
+    if key not in SOLVERS:
+        raise UsageError(f"--solver {solver!r}: unknown; choose one of {', '.join(SOLVERS)}")
+    name, how = SOLVERS[key]
+    if name not in cp.installed_solvers():
+        raise UsageError(f"--solver {key}: not installed; install it with '{how}'")
+    return name
+
+
+def check_preconditions(system) -> None:
+    """Conditions Theorem 1 needs, checked before any solve; :class:`DesignInfeasible` names
+    the condition, the mode (1-based) and a remedy."""
+    N, n, p, r = system.n_modes, system.n, system.p, system.r
+    A, C, F = system.A, system.C, system.F
+    if p < 1 or r < 1:
+        raise DesignInfeasible(f"dimensions: p = {p} outputs, r = {r} fault channels; Theorem 1 "
+                               "needs at least one of each")
+    for i in range(N):
+        w = np.linalg.eigvals(A[i])
+        for lam in w[w.real >= -1e-9]:
+            pbh = np.vstack([A[i] - lam * np.eye(n), C[i].astype(complex)])
+            if np.linalg.matrix_rank(pbh, tol=1e-9 * max(1.0, np.abs(pbh).max())) < n:
+                raise DesignInfeasible(
+                    f"detectability: (A_{i + 1}, C_{i + 1}) is not detectable in mode {i + 1} "
+                    f"(PBH rank test fails at eigenvalue {lam:.4g}); no L_{i + 1} makes "
+                    f"A_{i + 1} - L_{i + 1} C_{i + 1} stable; measure more states")
+        rF = np.linalg.matrix_rank(F[i])
+        rCF = np.linalg.matrix_rank(C[i] @ F[i])
+        if rCF < rF:
+            why = ("C F = 0: the faults enter only through states that are not measured (for "
+                   "the quadrotor, the body-rate equations, while C = [I3 0] measures only the "
+                   "angles)") if rCF == 0 else f"rank(C F) = {rCF} < rank(F) = {rF}"
+            raise DesignInfeasible(
+                f"observer matching: mode {i + 1}: {why}. Theorem 1's equality "
+                f"F_{i + 1}^T Q_{i + 1} = T_{i + 1} C_{i + 1} then forces F^T Q F = "
+                f"(C F)^T T^T, which cannot be positive definite as Q > 0 requires, so "
+                "Theorem 1 cannot apply to this sensor set. Remedy: measure the body rates "
+                "(gyros; plant.measure = \"angles_and_rates\") or use observer.design = "
+                "\"poles\", which needs only observability of the augmented pair")
+
+
+def _build(system, zeta, margin, rho, nonlinearity):
+    import cvxpy as cp
+
+    N, n, p, r, m = system.n_modes, system.n, system.p, system.r, system.m
+    A, B, C, F = system.A, system.B, system.C, system.F
+    # Scale the fault channel, F -> s F (g -> g / s): Phi transforms by the congruence
+    # diag(I, s I, I), so feasibility is unchanged, but F^T Q F ~ 1 instead of ~ 1/J^2 = 1e4
+    # keeps the conic problem well conditioned (SCS fails without it). T and O are mapped
+    # back after the solve (T = T~ / s, O = O~ / s^2).
+    s = 1.0 / max(max(np.linalg.norm(F[i], 2) for i in range(N)), 1e-300)
+    F = s * F
+    Pi = system.generator.Pi
+    alpha = cp.Parameter(nonneg=True, name="alpha")
+    Q = [cp.Variable((n, n), symmetric=True, name=f"Q{i + 1}") for i in range(N)]
+    Y = [cp.Variable((n, p), name=f"Y{i + 1}") for i in range(N)]
+    T = [cp.Variable((r, p), name=f"T{i + 1}") for i in range(N)]
+    O = [cp.Variable((r, r), symmetric=True, name=f"O{i + 1}") for i in range(N)]
+    nl = nonlinearity
+    k = cp.Variable(N, nonneg=True, name="k") if nl is not None else None
+    mm = cp.Variable(N, name="m") if nl is not None else None
+    cons = []
+    Phis = []
+    for i in range(N):
+        QA = Q[i] @ A[i] - Y[i] @ C[i]  # Q_i (A_i - L_i C_i)
+        P11 = QA + QA.T + sum(Pi[i, j] * Q[j] for j in range(N)) + 2 * alpha * Q[i]
+        P12 = (1 - 1 / zeta) * Q[i] @ F[i] - QA.T @ F[i]
+        FQF = F[i].T @ Q[i] @ F[i]
+        P22 = -(FQF + FQF.T) + O[i] / (zeta * rho)
+        if nl is None:
+            Phi = cp.bmat([[P11, P12], [P12.T, P22]])
+        else:
+            P11 = P11 + k[i] * np.asarray(nl.M_f, float) + nl.a_f * mm[i] * np.eye(n)
+            P13 = Q[i] @ B[i] + (nl.b_f * mm[i] - k[i]) / 2 * B[i]
+            P23 = -F[i].T @ Q[i] @ B[i]
+            P33 = -mm[i] * np.eye(m)
+            Phi = cp.bmat([[P11, P12, P13], [P12.T, P22, P23], [P13.T, P23.T, P33]])
+            cons.append(mm[i] >= margin)
+        Phi = (Phi + Phi.T) / 2
+        Phis.append(Phi)
+        d = Phi.shape[0]
+        cons += [Q[i] >> np.eye(n), O[i] >> margin * np.eye(r),
+                 Phi << -margin * np.eye(d),
+                 F[i].T @ Q[i] == T[i] @ C[i]]
+    obj = cp.Minimize(sum(cp.trace(Q[i]) + cp.norm(Y[i], "fro") for i in range(N)) / n)
+    prob = cp.Problem(obj, cons)
+    return prob, alpha, Q, Y, T, O, k, mm, Phis, s
+
+
+def _solve(prob, solver_name):
+    import cvxpy as cp
+
+    t0 = time.perf_counter()
+    try:
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", UserWarning)
+            prob.solve(solver=solver_name)
+    except cp.error.SolverError as exc:
+        return "solver_error: " + str(exc).splitlines()[0], time.perf_counter() - t0
+    return prob.status, time.perf_counter() - t0
+
+
+def design_lmi(system, *, zeta: float, Lambda_scale: float = 1.0, solver: str = "clarabel",
+               margin: float = 1e-3, decay: float = 0.0, max_decay: bool = False,
+               rho: float = 1.0, nonlinearity: Nonlinearity | None = None,
+               Ts: float | None = None) -> ObserverGains:
+    """Gains L_i, T_i, Lambda from Theorem 1 (eq. (42)) in the reading of the module docstring.
+
+    Parameters
+    ----------
+    system : MarkovJumpSystem
+    zeta : float
+        FAFE weight of (28), > 0 (at zeta = 0 the e_g block of (42) is only semidefinite).
+    Lambda_scale : float
+        Lambda = Lambda_scale * I (Lambda does not enter the LMIs; module docstring).
+    solver : {"clarabel", "scs", "cvxopt", "mosek"}
+        Clarabel by default; if Clarabel fails to return "optimal", SCS is tried.
+    margin : float
+        Explicit margin of the strict inequalities (Q_i >= I normalises the scale).
+    decay : float
+        alpha (1/s): adds 2 alpha Q_i to Phi_11.
+    max_decay : bool
+        Bisect on alpha for the largest feasible value (``decay`` is then ignored).
+    rho : float
+        The scalar of Lemma 2 in (45).
+    nonlinearity : Nonlinearity, optional
+        Keep the e_f block with these constants (default: e_f = 0, f known).
+    Ts : float, optional
+        Sample time used for the sampled-data part of the certificate.
+
+    Returns
+    -------
+    ObserverGains
+        With Q, O and ``design`` = {method, solver, status, solve_time, margins, alpha,
+        ms_abscissa, ...}; re-verified with :func:`mjftc.design.certify.certify`.
+
+    Raises
+    ------
+    UsageError
+        Bad arguments, unknown or missing solver.
+    DesignInfeasible
+        A precondition fails, the solver does not return "optimal", or the certificate fails.
+    """
+    from .certify import certify
+
+    for name, v in (("margin", margin), ("decay", decay), ("Lambda_scale", Lambda_scale),
+                    ("zeta", zeta), ("rho", rho)):
+        if not np.isfinite(v):
+            raise UsageError(f"{name} = {v!r}: must be finite")
+    if margin < 0:
+        raise UsageError(f"--margin {margin!r}: must be >= 0")
+    if decay < 0:
+        raise UsageError(f"--decay {decay!r}: must be >= 0 (1/s)")
+    if Lambda_scale <= 0 or rho <= 0:
+        raise UsageError("Lambda_scale and rho must be > 0")
+    if zeta <= 0:
+        raise DesignInfeasible(f"observer.zeta = {zeta!r}: Theorem 1 needs zeta > 0 (without "
+                               "the FAFE term the e_g block of (42) is only semidefinite); "
+                               "use zeta > 0 or observer.design = \"poles\"")
+    solver_name = _solver_name(solver)
+    check_preconditions(system)
+    t_all = time.perf_counter()
+    prob, alpha, Q, Y, T, O, k, mm, Phis, fscale = _build(
+        system, float(zeta), float(margin), float(rho), nonlinearity)
+    used = solver_name
+
+    def attempt(a, fallback=True):
+        nonlocal used
+        alpha.value = float(a)
+        st, dt = _solve(prob, solver_name)
+        used = solver_name
+        if fallback and st != "optimal" and solver_name == "CLARABEL" and "SCS" in _installed():
+            st2, dt2 = _solve(prob, "SCS")
+            if st2 == "optimal":
+                used = "SCS"
+                return st2, dt + dt2
+        return st, dt
+
+    solve_time = 0.0
+    if max_decay:
+        lo, hi = 0.0, 1.0
+        st, dt = attempt(0.0)
+        solve_time += dt
+        if st != "optimal":
+            raise DesignInfeasible(f"Theorem 1 LMIs: solver {used} status {st!r} even at "
+                                   "alpha = 0; the conditions of (42) have no solution")
+        best = _snapshot(Q, Y, T, O, k, mm, Phis)
+        while hi < 1e4:
+            st, dt = attempt(hi, fallback=False)
+            solve_time += dt
+            if st != "optimal":
+                break
+            lo, best = hi, _snapshot(Q, Y, T, O, k, mm, Phis)
+            hi *= 2
+        for _ in range(14):
+            if hi - lo < 1e-2 * max(lo, 1e-3):
+                break
+            mid = 0.5 * (lo + hi)
+            st, dt = attempt(mid, fallback=False)
+            solve_time += dt
+            if st == "optimal":
+                lo, best = mid, _snapshot(Q, Y, T, O, k, mm, Phis)
+            else:
+                hi = mid
+        a_used, status = lo, "optimal"
+        sol = best
+    else:
+        st, dt = attempt(decay)
+        solve_time += dt
+        if st != "optimal":
+            raise DesignInfeasible(
+                f"Theorem 1 LMIs (eq. (42)) with margin {margin:g} and decay {decay:g} 1/s: "
+                f"solver {used} returned status {st!r}; try a smaller --decay or --margin, "
+                "or observer.design = \"poles\"")
+        a_used, status = float(decay), st
+        sol = _snapshot(Q, Y, T, O, k, mm, Phis)
+    Qv, Yv, Tv, Ov, kv, mv, phimax = sol
+    Qv, Yv, Tv, Ov = (np.stack(v) for v in (Qv, Yv, Tv, Ov))
+    Tv, Ov = Tv / fscale, Ov / fscale**2
+    Qv = (Qv + np.swapaxes(Qv, 1, 2)) / 2
+    Ov = (Ov + np.swapaxes(Ov, 1, 2)) / 2
+    N = system.n_modes
+    L = np.stack([np.linalg.solve(Qv[i], Yv[i]) for i in range(N)])
+    # clean the solver's equality residual: least-squares T_i = F_i^T Q_i C_i^+ if better
+    for i in range(N):
+        Tls = system.F[i].T @ Qv[i] @ np.linalg.pinv(system.C[i])
+        lhs = system.F[i].T @ Qv[i]
+        if np.linalg.norm(lhs - Tls @ system.C[i]) < np.linalg.norm(lhs - Tv[i] @ system.C[i]):
+            Tv[i] = Tls
+    # Lambda rule (documented in the module docstring): normalise by the fault-channel
+    # curvature so that the fastest eigenvalue of -zeta Lambda F^T Q F is -Lambda_scale / zeta
+    fqf = max(float(np.max(np.linalg.eigvalsh(system.F[i].T @ Qv[i] @ system.F[i])))
+              for i in range(N))
+    lam = float(Lambda_scale) / (float(zeta) ** 2 * fqf)
+    Lam = lam * np.eye(system.r)
+    design = {"method": "lmi", "theorem": "Theorem 1, eq. (42), reading of mjftc.design.lmi",
+              "solver": used.lower(), "status": status, "solve_time_s": solve_time,
+              "margin": float(margin), "alpha": float(a_used), "max_decay": bool(max_decay),
+              "rho": float(rho), "zeta_designed_for": float(zeta),
+              "lambda_rule": "Lambda = Lambda_scale / (zeta^2 max_i lmax(F_i^T Q_i F_i)) I",
+              "Lambda_scale": float(Lambda_scale), "lambda": lam,
+              "e_f_block": nonlinearity is not None,
+              "fault_scale": fscale}
+    if kv is not None:
+        design["k"] = [float(v) for v in kv]
+        design["m"] = [float(v) for v in mv]
+    if nonlinearity is None:
+        phis = theorem1_phi(system, Qv, L, Tv, Ov, zeta=zeta, rho=rho, alpha=a_used)
+        design["phi_max_eig"] = [float(np.max(np.linalg.eigvalsh(P))) for P in phis]
+    else:  # of the scaled problem, e_f block included
+        design["phi_max_eig"] = [float(v) for v in phimax]
+    gains = ObserverGains(L, Tv, Lam, float(zeta), Qv, Ov, design)
+    cert = certify(system, gains, Ts=Ts, rho=rho)
+    design["ms_abscissa"] = cert.ms_abscissa
+    design["certified"] = cert.certified
+    if Ts is not None:
+        design["Ts"] = float(Ts)
+        design["sampled_radius"] = [m.sampled_radius for m in cert.modes]
+        design["sampled_ms_radius"] = cert.sampled_ms_radius
+    design["total_time_s"] = time.perf_counter() - t_all
+    if not cert.certified:
+        raise DesignInfeasible("Theorem 1 LMIs: the solver returned 'optimal' but the independent "
+                               "certificate fails: " + "; ".join(cert.failures)
+                               + "; try a larger --margin or another --solver")
+    return gains
+
+
+def theorem1_phi(system, Q, L, T, O, *, zeta: float, rho: float = 1.0,
+                 alpha: float = 0.0) -> np.ndarray:
+    """Phi_i of eq. (42) in this module's reading, e_f block omitted, evaluated in numpy.
+
+    (N, n+r, n+r) from Q_i, L_i (Y_i = Q_i L_i), T_i, O_i; the same formula the cvxpy problem
+    is built from, for tests and reports.
+    """
+    N = system.n_modes
+    A, C, F, Pi = system.A, system.C, system.F, system.generator.Pi
+    out = []
+    for i in range(N):
+        QA = Q[i] @ A[i] - Q[i] @ L[i] @ C[i]
+        P11 = QA + QA.T + np.einsum("j,jab->ab", Pi[i], Q) + 2 * alpha * Q[i]
+        P12 = (1 - 1 / zeta) * Q[i] @ F[i] - QA.T @ F[i]
+        FQF = F[i].T @ Q[i] @ F[i]
+        P22 = -(FQF + FQF.T) + O[i] / (zeta * rho)
+        out.append(np.block([[P11, P12], [P12.T, P22]]))
+    return np.stack(out)
+
+
+def _installed():
+    import cvxpy as cp
+
+    return cp.installed_solvers()
+
+
+def _snapshot(Q, Y, T, O, k, mm, Phis):
+    return ([np.array(q.value) for q in Q], [np.array(y.value) for y in Y],
+            [np.array(t.value) for t in T], [np.array(o.value) for o in O],
+            None if k is None else np.array(k.value), None if mm is None else np.array(mm.value),
+            [float(np.max(np.linalg.eigvalsh(p.value))) for p in Phis])
+
+
+def cache_dir() -> Path:
+    """``$MJFTC_CACHE`` or ``~/.cache/mjftc/gains``."""
+    env = os.environ.get("MJFTC_CACHE")
+    return Path(env) if env else Path.home() / ".cache" / "mjftc" / "gains"
+
+
+def _cache_key(scenario) -> str:
+    from ..config import scenario_dict
+
+    d = scenario_dict(scenario)
+    blob = json.dumps({"v": CACHE_VERSION, "plant": d.get("plant"), "markov": d.get("markov"),
+                       "observer": d.get("observer"), "Ts": 1.0 / scenario.simulation.control_rate},
+                      sort_keys=True, separators=(",", ":"))
+    return hashlib.sha256(blob.encode()).hexdigest()[:32]
+
+
+def design_cached(scenario, system) -> ObserverGains:
+    """:func:`design_lmi` with the scenario's observer settings, cached on disk.
+
+    The key hashes the scenario's plant, markov and observer sections (and Ts); a cached
+    file is loaded and re-certified before use, and redesigned if it fails.
+    """
+    from ..estimation.gains import load_gains, save_gains
+    from .certify import certify
+
+    ob = scenario.observer
+    Ts = 1.0 / scenario.simulation.control_rate
+    path = cache_dir() / f"{_cache_key(scenario)}.json"
+    if path.exists():
+        try:
+            g = load_gains(path, system)
+            if certify(system, g, Ts=Ts).certified:
+                return g
+        except GainsError:
+            pass
+    g = design_lmi(system, zeta=ob.zeta, Lambda_scale=ob.lmi_lambda, margin=ob.lmi_margin,
+                   decay=ob.lmi_decay, max_decay=ob.lmi_max_decay and not ob.lmi_decay, Ts=Ts)
+    try:
+        save_gains(g, path)
+    except OSError:
+        pass  # an unwritable cache only costs a redesign next time
+    return g
