@@ -1,0 +1,47 @@
+"""``mjftc compare``: observers x controllers on one identical mode path (:mod:`mjftc.compare`)."""
+
+
+from pathlib import Path
+from typing import Annotated
+
+import typer
+
+__all__ = ["register"]
+
+
+def register(app: typer.Typer) -> None:
+    """Add the ``compare`` command to ``app``."""
+    from .cli import Scenario_, _check_out, guarded
+
+    @app.command()
+    @guarded
+    def compare(
+        scenario: Scenario_,
+        out: Annotated[Path, typer.Option("--out", help="output directory")],
+        observers: Annotated[str, typer.Option(
+            help="comma-separated: fafe, conventional")] = "fafe,conventional",
+        controllers: Annotated[str, typer.Option(
+            help="comma-separated: nftsm, ntsm, smc, pd")] = "nftsm,smc,ntsm,pd",
+        seed: Annotated[int | None, typer.Option(help="overrides simulation.seed")] = None,
+        horizon: Annotated[float | None, typer.Option(
+            help="overrides simulation.horizon [s]")] = None,
+        tune: Annotated[bool, typer.Option(
+            help="tune the baselines by the equal-bandwidth rule (see comparison.md)")] = True,
+    ):
+        """Run every observer x controller variant on one identical mode path; write each
+        variant's trajectory.csv, overlay figures, comparison.csv and comparison.md."""
+        from .compare import run_comparison, write_comparison
+        from .io import staged_dir
+
+        _check_out(out)
+        variants = run_comparison(scenario, observers.split(","), controllers.split(","),
+                                  seed, horizon=horizon, tune=tune)
+        with staged_dir(out) as tmp:
+            write_comparison(variants, tmp)
+        for v in variants:
+            m = v.metrics
+            st = "never" if m["settle_max"] is None else f"{m['settle_max']:.3g} s"
+            typer.echo(f"{v.label:24s} settle (worst axis) {st}"
+                       f", RMS |g - ghat| last 70%: {m['ss_est_rms']:.3g}"
+                       + ("  DIVERGED" if m["diverged"] else ""))
+        typer.echo(f"wrote {out}")

@@ -1,0 +1,160 @@
+"""mjftc.compare: one identical mode path, claims from the runs, CLI bad input."""
+
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+from mjftc.api import prepare
+from mjftc.compare import Claim, evaluate_claims, reproduce_comparisons, run_comparison, summary_md
+from mjftc.config import scenario_from_dict
+
+
+@pytest.fixture(scope="module")
+def variants():
+    # the full paper horizon (5 mode switches for seed 1); 4 runs of ~35 ms
+    return run_comparison("paper", ["fafe", "conventional"], ["nftsm", "smc", "pd"], seed=1)
+
+
+def test_identical_mode_path(variants):
+    _, pb = prepare("paper", seed=1)
+    path = pb.draw_run(1, 0)[3]
+    assert path.n_switches >= 1
+    for v in variants:
+        p = v.result.paths[0]
+        np.testing.assert_array_equal(p.times, path.times)
+        np.testing.assert_array_equal(p.modes, path.modes)
+        np.testing.assert_array_equal(v.result.mode, variants[0].result.mode)
+        np.testing.assert_array_equal(v.result.g, variants[0].result.g)
+        np.testing.assert_array_equal(v.result.x[:, 0], variants[0].result.x[:, 0])
+
+
+def test_variants_differ_and_smc_is_pd_without_switching(variants):
+    by = {v.label: v for v in variants}
+    assert not np.allclose(by["fafe+nftsm"].result.x, by["fafe+smc"].result.x)
+    assert not np.allclose(by["fafe+nftsm"].result.ghat, by["conventional+nftsm"].result.ghat)
+    # eta = 0: s = z1' + c z1, a = -c z1' - eps s is the PD with kp = c eps, kd = c + eps,
+    # exactly what the tuning rule gives the PD
+    np.testing.assert_allclose(by["fafe+smc"].result.x, by["fafe+pd"].result.x, atol=1e-9)
+
+
+def test_explicit_gain_is_kept(paper):
+    sc = paper.model_copy(deep=True)
+    sc.controller.c = 3.0  # assignment marks the field as set, like a file does
+    vs = run_comparison(sc, ["fafe"], ["smc"], seed=1, horizon=0.5)
+    assert vs[0].scenario.controller.c == 3.0
+    assert "explicitly" in vs[0].tuning
+    vs = run_comparison("paper", ["fafe"], ["smc"], seed=1, horizon=0.5)
+    assert vs[0].tuning.startswith("rule") and vs[0].scenario.controller.c != 5.0
+
+
+def _m(resp, ss, rel, settle, z1=0.01, iae=1.0):
+    return {"onsets": [0.5], "response": {0.5: {"worst": resp, "per_channel": {1: resp}}},
+            "ss_est_rms": ss, "ss_est_rel": rel, "settle_max": settle, "z1_late_max": z1,
+            "iae": iae, "settle_band": 0.02}
+
+
+def _verdicts(claims):
+    return [c.verdict for c in claims]
+
+
+def test_claims_false_when_measurements_say_so():
+    # FAFE slower and less accurate than conventional, NFTSM slower than NTSM
+    m = {"fafe+nftsm": _m(0.9, 0.2, 0.5, 3.0, z1=0.05),
+         "conventional+nftsm": _m(0.1, 0.01, 0.05, 1.0),
+         "fafe+ntsm": _m(0.1, 0.01, 0.01, 1.0)}
+    cl = evaluate_claims(m, seed=7)
+    assert _verdicts(cl) == ["not supported"] * 5 + ["not shown by one path"]
+    assert "seed 7" in cl[0].evidence and "0.9 s" in cl[0].evidence
+    md = summary_md(cl, 7)
+    assert md.count("**not supported**") == 5 and "mjftc montecarlo" in md
+
+
+def test_claims_true_and_never():
+    m = {"fafe+nftsm": _m(0.01, 0.001, 0.01, 0.2), "conventional+nftsm": _m(None, 0.1, 0.02, 0.5),
+         "fafe+ntsm": _m(0.01, 0.001, 0.01, 0.5)}
+    cl = evaluate_claims(m, seed=1)
+    assert _verdicts(cl)[:4] == ["supported"] * 4
+    assert "conventional never" in cl[0].evidence
+    assert _verdicts(cl)[4] == "partly supported"  # inside the band, but not zero
+
+
+def test_claims_from_runs_carry_their_numbers(variants):
+    m = {v.label: v.metrics for v in variants}
+    cl = evaluate_claims(m, seed=1)
+    ss = m["fafe+nftsm"]["ss_est_rms"]
+    assert f"{ss:.4g}" in cl[1].evidence
+    assert (cl[1].verdict == "supported") == (ss < m["conventional+nftsm"]["ss_est_rms"])
+    assert all(isinstance(c, Claim) for c in cl)
+
+
+def test_reproduce_comparisons_writes_figures(tmp_path):
+    sc, _ = prepare("paper", horizon=3.0)
+    lines = list(reproduce_comparisons(tmp_path, sc, _paper_res(sc)))
+    assert any(line.startswith("claim:") for line in lines)
+    names = {p.name for p in (tmp_path / "figures").iterdir()}
+    assert {f"fig{k}" for k in range(5, 11)} <= {n.split("_")[0] for n in names}
+    text = (tmp_path / "summary.md").read_text()
+    assert "seed 1" in text and "stochastic" in text
+    assert (tmp_path / "comparison.csv").read_text().count("\n") == 11  # header + 10 variants
+
+
+def _paper_res(sc):
+    from mjftc.sim.engine import simulate_problem
+
+    _, pb = prepare(sc)
+    return simulate_problem(pb, seed=sc.simulation.seed)
+
+
+# ----------------------------------------------------------------------------- CLI
+def _cli(*args):
+    return subprocess.run([sys.executable, "-c", "from mjftc.cli import main; main()", *args],
+                          capture_output=True, text=True, timeout=120)
+
+
+@pytest.mark.parametrize("opts,needle", [
+    (["--observers", "fafe,kalman"], "valid: fafe, conventional"),
+    (["--controllers", "nftsm,lqr"], "valid: nftsm, ntsm, smc, pd"),
+    (["--controllers", ","], "empty"),
+    (["--observers", ""], "empty"),
+])
+def test_cli_bad_names(tmp_path, opts, needle):
+    out = tmp_path / "o"
+    r = _cli("compare", "paper", "--out", str(out), *opts)
+    assert r.returncode == 2
+    lines = r.stderr.strip().splitlines()
+    assert len(lines) == 1 and needle in lines[0]
+    assert not out.exists() and list(tmp_path.iterdir()) == []
+
+
+def test_cli_not_second_order(tmp_path):
+    import tomli_w
+
+    sc = scenario_from_dict({
+        "plant": {"kind": "matrices", "A": [[0, 1, 0], [0, 0, 1], [-1, -2, -3]],
+                  "B": [[0], [0], [1]], "C": [[1, 0, 0]], "F": [[0], [0], [1]]},
+        "markov": {"generator": [[0.0]]}, "controller": {"law": "pd"},
+        "initial": {"x": [0.1, 0, 0]}}, "t")
+    from mjftc.config import scenario_dict
+
+    path = tmp_path / "odd.toml"
+    path.write_text(tomli_w.dumps(scenario_dict(sc)))
+    out = tmp_path / "o"
+    r = _cli("compare", str(path), "--out", str(out), "--controllers", "pd")
+    assert r.returncode == 2, r.stderr
+    lines = r.stderr.strip().splitlines()
+    assert len(lines) == 1 and "second-order" in lines[0]
+    assert not out.exists()
+
+
+def test_cli_writes_everything(tmp_path):
+    out = tmp_path / "o"
+    r = _cli("compare", "paper", "--out", str(out), "--controllers", "nftsm,ntsm",
+             "--horizon", "1", "--seed", "3")
+    assert r.returncode == 0, r.stderr
+    for v in ("fafe+nftsm", "fafe+ntsm", "conventional+nftsm", "conventional+ntsm"):
+        assert (out / v / "trajectory.csv").exists()
+    assert (out / "comparison.csv").exists() and (out / "comparison.md").exists()
+    assert len(list((out / "figures").glob("*.png"))) == 4
+    assert "seed 3" in (out / "comparison.md").read_text()
