@@ -1,8 +1,8 @@
 """``mjftc reproduce``: the paper's Section 4 in one command.
 
-Runs the packaged ``paper`` scenario and writes its run directory (Figs. 5-8, metrics,
-trajectory). The comparison of observers and controllers (Figs. 6, 9, 10, the claims table
-and ``summary.md``) is added by :mod:`mjftc.compare` when present.
+Runs the packaged ``paper`` scenario into ``DIR/paper`` (trajectory, metrics, Figs. 5-8),
+then the comparisons of :mod:`mjftc.compare`: Figs. 5-10 in ``DIR/figures``,
+``comparison.csv``/``comparison.md`` and ``summary.md`` (which claims of Section 4 hold).
 """
 
 from __future__ import annotations
