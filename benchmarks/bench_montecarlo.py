@@ -1,0 +1,126 @@
+"""Monte Carlo throughput and memory: mjftc campaigns vs python-control per path.
+
+    python benchmarks/bench_montecarlo.py [--sizes 1,10,100,1000,10000] [--big] [--workers 1]
+
+For each N: a full ``mjftc montecarlo`` campaign of the paper scenario (10 s at 1 kHz) in a
+fresh subprocess (wall time incl. process start-up, the numba cache load and the summary),
+runs/s, trajectory-steps/s (N * 10^4 / wall) and the subprocess's peak RSS (ru_maxrss of
+the children). ``--big`` adds N = 10^5 (memory). Also the kernel alone (simulate_problem,
+in-process, warm) for N = 1024.
+
+Peer: python-control ``input_output_response`` on one path of the same closed loop,
+simplified to continuous time: plant x' = A_i x + B_i (u + f) + F_i g, observer (26) with
+the FAFE law written as ghat' = K (e_y + zeta e_y') and the PD-like law
+u = B2^+ (-kp z1 - kd z1' - A21 x1 - A22 x2 - F2 ghat) - f on xhat (documented
+simplification of the NFTSM law), mode switching by the sampled path, RK45 (solve_ivp's
+default), evaluated on the 1 kHz grid. Not a test.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import resource
+import shutil
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+
+BIN = Path(sys.executable).parent / "mjftc"
+
+
+def campaign(N: int, workers: int) -> dict:
+    out = Path(tempfile.mkdtemp(prefix="bench_mc_")) / "mc"
+    cmd = [str(BIN), "montecarlo", "paper", "--runs", str(N), "--out", str(out),
+           "--workers", str(workers), "--chunk", str(min(1024, max(64, N // (4 * workers))))]
+    before = resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss
+    t0 = time.perf_counter()
+    r = subprocess.run(cmd, capture_output=True, text=True)
+    wall = time.perf_counter() - t0
+    after = resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss
+    if r.returncode:
+        raise SystemExit(r.stderr)
+    shutil.rmtree(out.parent, ignore_errors=True)
+    steps = N * 10_000
+    return {"N": N, "wall_s": wall, "runs_per_s": N / wall, "steps_per_s": steps / wall,
+            "peak_rss_MiB": max(after, before) / 1024}
+
+
+def kernel_only(N: int = 1024) -> dict:
+    from mjftc.api import prepare
+    from mjftc.sim.engine import simulate_problem
+
+    _, pb = prepare("paper")
+    simulate_problem(pb, seed=1, runs=8, record_every=10)  # warm
+    t0 = time.perf_counter()
+    simulate_problem(pb, seed=1, runs=N, record_every=10)
+    wall = time.perf_counter() - t0
+    return {"N": N, "wall_s": wall, "steps_per_s": N * pb.nsteps / wall}
+
+
+def python_control_per_path() -> dict:
+    import control as ct
+
+    from mjftc.api import prepare
+    from mjftc.setup import build_problem  # noqa: F401
+
+    sc, pb = prepare("paper")
+    s, g, so = pb.system, pb.gains, pb.second_order
+    _, _, _, path = pb.draw_run(1, 0)
+    Kg = np.einsum("ab,ibp->iap", g.Lambda, g.T)
+    n, r, k = s.n, s.r, so.k
+    kp, kd = 25.0, 10.0
+    sig = pb.signals
+
+    def rhs(t, z, u_, params):
+        i = int(path.mode_at(min(t, path.horizon)))
+        x, xh, gh = z[:n], z[n:2 * n], z[2 * n:]
+        gt = sig.evaluate("g", [t])[0]
+        ft = sig.evaluate("f", [t])[0]
+        ad = -kp * xh[:k] - kd * xh[k:] - so.A21[i] @ xh[:k] - so.A22[i] @ xh[k:] - so.F2[i] @ gh
+        u = so.B2pinv[i] @ ad - ft
+        ey = s.C[i] @ (x - xh)
+        dx = s.A[i] @ x + s.B[i] @ (u + ft) + s.F[i] @ gt
+        dxh = s.A[i] @ xh + s.B[i] @ (u + ft) + s.F[i] @ gh + g.L[i] @ ey
+        dey = s.C[i] @ (dx - dxh)
+        dgh = Kg[i] @ (ey + g.zeta * dey)
+        return np.concatenate([dx, dxh, dgh])
+
+    sysnl = ct.nlsys(rhs, None, inputs=0, states=2 * n + r, outputs=2 * n + r)
+    T = np.arange(pb.nsteps + 1) * pb.Ts
+    z0 = np.concatenate([pb.x0, pb.xhat0, pb.ghat0])
+    t0 = time.perf_counter()
+    ct.input_output_response(sysnl, T, 0, z0)
+    wall = time.perf_counter() - t0
+    return {"wall_s": wall, "steps_per_s": pb.nsteps / wall}
+
+
+def main():
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--sizes", default="1,10,100,1000,10000")
+    ap.add_argument("--workers", type=int, default=1)
+    ap.add_argument("--big", action="store_true", help="also N = 100000 (memory)")
+    a = ap.parse_args()
+    sizes = [int(x) for x in a.sizes.split(",")] + ([100_000] if a.big else [])
+    rows = [campaign(N, a.workers) for N in sizes]
+    ko = kernel_only()
+    pc = python_control_per_path()
+    print("\n| N | wall [s] | runs/s | trajectory-steps/s | peak RSS [MiB] |")
+    print("|---|---|---|---|---|")
+    for r in rows:
+        print(f"| {r['N']} | {r['wall_s']:.2f} | {r['runs_per_s']:.1f} | {r['steps_per_s']:.3g} "
+              f"| {r['peak_rss_MiB']:.0f} |")
+    print(f"\nkernel only (simulate_problem, N = {ko['N']}, warm): {ko['steps_per_s']:.3g} "
+          "steps/s")
+    print(f"python-control input_output_response, one 10 s path: {pc['wall_s']:.2f} s "
+          f"({pc['steps_per_s']:.3g} steps/s on the 1 kHz grid); ratio kernel/python-control "
+          f"= {ko['steps_per_s'] / pc['steps_per_s']:.0f}x")
+    print(json.dumps({"campaign": rows, "kernel": ko, "python_control": pc}))
+
+
+if __name__ == "__main__":
+    main()

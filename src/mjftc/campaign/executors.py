@@ -1,0 +1,155 @@
+"""Executors of campaign chunks: local worker processes, or a Dask cluster.
+
+Both expose ``imap_unordered(fn, tasks, key)`` yielding ``(key, result)`` as chunks finish
+(any order: the caller writes each chunk to its own region and reduces in run order later,
+so completion order never reaches a number), and ``close(cancel)``.
+
+Workers return plain numpy arrays; only the process that owns the store writes it, so Dask
+workers need no access to the output directory.
+"""
+
+from __future__ import annotations
+
+import os
+import re
+import signal
+from collections.abc import Callable, Iterable
+
+from ..errors import UsageError
+
+__all__ = ["LocalExecutor", "DaskExecutor", "make_executor", "available_cores",
+           "parse_scheduler_address"]
+
+#: a Dask scheduler that does not answer within this time is reported unreachable (s)
+CONNECT_TIMEOUT = 3.0
+
+
+def available_cores() -> int:
+    try:
+        return max(1, len(os.sched_getaffinity(0)))
+    except AttributeError:  # pragma: no cover - not Linux
+        return max(1, os.cpu_count() or 1)
+
+
+def _init_worker(threads: int) -> None:
+    # the parent handles Ctrl-C and shuts the pool down; workers must not die half-way
+    # through a chunk on their own SIGINT
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    import numba
+
+    numba.set_num_threads(max(1, min(threads, numba.config.NUMBA_NUM_THREADS)))
+
+
+class LocalExecutor:
+    """``workers`` processes (spawn), each with max(1, cores // workers) numba threads."""
+
+    def __init__(self, workers: int):
+        import multiprocessing as mp
+        from concurrent.futures import ProcessPoolExecutor
+
+        self.workers = int(workers)
+        self.threads = max(1, available_cores() // self.workers)
+        self.pool = ProcessPoolExecutor(self.workers, mp_context=mp.get_context("spawn"),
+                                        initializer=_init_worker, initargs=(self.threads,))
+        self.description = f"{self.workers} local worker(s) x {self.threads} thread(s)"
+
+    def imap_unordered(self, fn: Callable, tasks: Iterable[tuple], key: Callable):
+        from concurrent.futures import FIRST_COMPLETED, wait
+
+        tasks = iter(tasks)
+        inflight = {}
+        limit = 2 * self.workers  # bounded: memory does not grow with the number of chunks
+
+        def fill():
+            for args in tasks:
+                inflight[self.pool.submit(fn, *args)] = key(args)
+                if len(inflight) >= limit:
+                    break
+
+        fill()
+        while inflight:
+            done, _ = wait(list(inflight), return_when=FIRST_COMPLETED)
+            for f in done:
+                k = inflight.pop(f)
+                yield k, f.result()
+            fill()
+
+    def close(self, cancel: bool = False) -> None:
+        if cancel:
+            procs = list(getattr(self.pool, "_processes", {}).values())
+            self.pool.shutdown(wait=False, cancel_futures=True)
+            for p in procs:  # running chunks are not committed; stop them now
+                if p.is_alive():
+                    p.terminate()
+            for p in procs:
+                p.join(5)
+        else:
+            self.pool.shutdown(wait=True)
+
+
+_ADDR = re.compile(r"^(?:(tcp|tls|inproc|ucx|ws|wss)://)?([A-Za-z0-9_.\-]+|\[[0-9A-Fa-f:]+\]):"
+                   r"(\d{1,5})$")
+
+
+def parse_scheduler_address(address: str) -> str:
+    """Validate ``[protocol://]host:port``; returns the address with ``tcp://`` by default."""
+    m = _ADDR.match(address.strip())
+    if not m or not 0 < int(m.group(3)) < 65536:
+        raise UsageError(f"--scheduler {address!r}: malformed address; give host:port or "
+                         "tcp://host:port, e.g. tcp://127.0.0.1:8786")
+    proto = m.group(1) or "tcp"
+    return f"{proto}://{m.group(2)}:{int(m.group(3))}"
+
+
+class DaskExecutor:
+    """Chunks as tasks on a running Dask scheduler (``dask scheduler`` + ``dask worker``)."""
+
+    def __init__(self, address: str, timeout: float = CONNECT_TIMEOUT):
+        addr = parse_scheduler_address(address)
+        try:
+            from dask.distributed import Client
+        except ImportError:  # pragma: no cover
+            raise UsageError("--scheduler needs dask[distributed]; install mjftc[cluster]") \
+                from None
+        import logging
+
+        for name in ("distributed", "distributed.client", "distributed.comm"):
+            logging.getLogger(name).setLevel(logging.CRITICAL)
+        try:
+            self.client = Client(addr, timeout=timeout, set_as_default=False)
+        except (OSError, TimeoutError) as exc:
+            raise UsageError(f"--scheduler {address}: unreachable ({type(exc).__name__} "
+                             f"within {timeout:g} s); start one with 'dask scheduler' and "
+                             "'dask worker ADDRESS', or check the address") from None
+        except (ValueError, TypeError) as exc:
+            raise UsageError(f"--scheduler {address!r}: malformed address ({exc}); give "
+                             "tcp://host:port") from None
+        nw = len(self.client.scheduler_info().get("workers", {}))
+        self.description = f"Dask scheduler {addr} ({nw} worker(s))"
+
+    def imap_unordered(self, fn: Callable, tasks: Iterable[tuple], key: Callable):
+        from dask.distributed import as_completed
+
+        self._submitted = []
+        keys = {}
+        for args in tasks:
+            f = self.client.submit(fn, *args, pure=False)
+            keys[f.key] = key(args)
+            self._submitted.append(f)
+        for f in as_completed(self._submitted, loop=self.client.loop):
+            res, k = f.result(), keys[f.key]
+            f.release()  # the worker may drop it: memory stays bounded by the chunks in flight
+            yield k, res
+
+    def close(self, cancel: bool = False) -> None:
+        try:
+            if cancel and getattr(self, "_submitted", None):
+                self.client.cancel(self._submitted)
+        finally:
+            self.client.close()
+
+
+def make_executor(workers: int, scheduler: str | None):
+    if scheduler:
+        return DaskExecutor(scheduler)
+    return LocalExecutor(workers)

@@ -1,0 +1,233 @@
+"""Campaign storage: one zarr group ``DIR/campaign.zarr`` plus an atomic JSON ledger.
+
+Layout (readable with one ``xarray.open_zarr(DIR / "campaign.zarr")``):
+
+- per run (dim ``run``): every numeric leaf of :func:`mjftc.metrics.run_metrics` as a
+  variable named by its path (``tracking_error.rms``, ``states.phi.settling_time``,
+  ``fault_estimation_error.rms_per_channel.1``, ...; ``None`` -> NaN), ``diverged``,
+  ``switches``, ``time_in_mode`` (run, mode) in s, ``ise_e`` = int_0^T ||e||^2 dt;
+- decimated trajectories (dims ``run, time[, axis]``): ``state_error_norm`` ||x - xhat||,
+  ``fault_error_norm`` ||g - ghat||, ``attitude`` x1, ``mode_t`` (0-based mode, -1 after a
+  divergence);
+- attributes: scenario hash, seed, the resolved scenario TOML, horizon, record step, ...
+
+Commit protocol. The zarr chunk of every array along ``run`` is exactly one campaign chunk,
+so chunk c owns a disjoint set of chunk files; zarr's LocalStore writes each file atomically
+(temporary name + rename). A campaign chunk is committed when its id is added to
+``DIR/ledger.json``, which is rewritten atomically after all its files are on disk. A chunk
+that is not in the ledger (killed half-way) is recomputed and rewritten whole by ``--resume``,
+so a run is never lost nor counted twice. Readers should take only committed chunks
+(:func:`committed_runs`); an uncommitted region may hold stale or fill values.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import shutil
+import tempfile
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from ..errors import UsageError
+from ..io import atomic_write_text
+
+__all__ = ["CampaignLayout", "Ledger", "create_store", "open_ledger", "write_chunk",
+           "STORE_NAME", "LEDGER_NAME", "flatten_metrics", "TIME_CHUNK"]
+
+STORE_NAME = "campaign.zarr"
+LEDGER_NAME = "ledger.json"
+TIME_CHUNK = 64
+FORMAT = "mjftc-campaign/1"
+
+# run_metrics leaves that are not per-run quantities or are stored in their own variables
+_SKIP = {"scenario", "seed", "run", "horizon", "control_rate", "settle_band", "diverged",
+         "divergence"}
+
+
+def flatten_metrics(d: dict, prefix: str = "") -> dict[str, float]:
+    """Numeric leaves of a (nested) metrics dict, keyed by dotted path (lists 1-based)."""
+    out: dict[str, float] = {}
+    for k, v in d.items():
+        if not prefix and k in _SKIP:
+            continue
+        if prefix == "" and k == "modes":
+            continue  # stored as ``switches`` and ``time_in_mode``
+        key = f"{prefix}{k}"
+        if isinstance(v, dict):
+            out.update(flatten_metrics(v, key + "."))
+        elif isinstance(v, list):
+            for j, x in enumerate(v):
+                if x is None or isinstance(x, (int, float)) and not isinstance(x, bool):
+                    out[f"{key}.{j + 1}"] = math.nan if x is None else float(x)
+        elif v is None or (isinstance(v, (int, float)) and not isinstance(v, bool)):
+            out[key] = math.nan if v is None else float(v)
+    return out
+
+
+@dataclass(frozen=True)
+class CampaignLayout:
+    """Everything that fixes the shape of a store."""
+
+    n_runs: int
+    chunk: int
+    n_time: int
+    record_step: float  # s
+    axes: tuple[str, ...]  # names of the x1 components
+    n_modes: int
+    metric_names: tuple[str, ...]
+
+    @property
+    def n_chunks(self) -> int:
+        return (self.n_runs + self.chunk - 1) // self.chunk
+
+    def bounds(self, c: int) -> tuple[int, int]:
+        lo = c * self.chunk
+        return lo, min(self.n_runs, lo + self.chunk)
+
+    def to_json(self) -> dict:
+        return {"n_runs": self.n_runs, "chunk": self.chunk, "n_time": self.n_time,
+                "record_step": self.record_step, "axes": list(self.axes),
+                "n_modes": self.n_modes, "metric_names": list(self.metric_names)}
+
+    @classmethod
+    def from_json(cls, d: dict) -> CampaignLayout:
+        return cls(int(d["n_runs"]), int(d["chunk"]), int(d["n_time"]), float(d["record_step"]),
+                   tuple(d["axes"]), int(d["n_modes"]), tuple(d["metric_names"]))
+
+
+@dataclass
+class Ledger:
+    """``DIR/ledger.json``: identity of the campaign and the committed chunk ids."""
+
+    path: Path
+    scenario_hash: str
+    seed: int
+    layout: CampaignLayout
+    completed: set[int]
+
+    def save(self) -> None:
+        data = {"format": FORMAT, "scenario_hash": self.scenario_hash, "seed": self.seed,
+                "layout": self.layout.to_json(), "completed": sorted(self.completed)}
+        atomic_write_text(self.path, json.dumps(data, indent=1) + "\n")
+
+    def commit(self, c: int) -> None:
+        self.completed.add(int(c))
+        self.save()
+
+    @property
+    def missing(self) -> list[int]:
+        return [c for c in range(self.layout.n_chunks) if c not in self.completed]
+
+    @property
+    def complete(self) -> bool:
+        return not self.missing
+
+
+def open_ledger(out: Path) -> Ledger:
+    """Read the ledger of an existing campaign directory (UsageError if there is none)."""
+    p = Path(out) / LEDGER_NAME
+    try:
+        d = json.loads(p.read_text())
+        if d.get("format") != FORMAT:
+            raise ValueError
+        return Ledger(p, d["scenario_hash"], int(d["seed"]), CampaignLayout.from_json(d["layout"]),
+                      set(int(c) for c in d["completed"]))
+    except FileNotFoundError:
+        raise UsageError(f"--out {out}: not a campaign directory (no {LEDGER_NAME}); give the "
+                         "directory of an earlier 'mjftc montecarlo' run or a new one") from None
+    except (ValueError, KeyError, TypeError):
+        raise UsageError(f"--out {out}: {LEDGER_NAME} is unreadable or of another format; "
+                         "start a new campaign in another directory") from None
+
+
+def _variables(lay: CampaignLayout):
+    """name -> (dims, shape, chunks, dtype, fill) of every array of the store."""
+    N, K, T, k, M = lay.n_runs, lay.chunk, lay.n_time, len(lay.axes), lay.n_modes
+    tc = min(T, TIME_CHUNK)
+    v = {name: (("run",), (N,), (K,), "float64", math.nan) for name in lay.metric_names}
+    v["ise_e"] = (("run",), (N,), (K,), "float64", math.nan)
+    v["diverged"] = (("run",), (N,), (K,), "bool", False)
+    v["switches"] = (("run",), (N,), (K,), "int64", -1)
+    v["time_in_mode"] = (("run", "mode"), (N, M), (K, M), "float64", math.nan)
+    v["state_error_norm"] = (("run", "time"), (N, T), (K, tc), "float64", math.nan)
+    v["fault_error_norm"] = (("run", "time"), (N, T), (K, tc), "float64", math.nan)
+    v["attitude"] = (("run", "time", "axis"), (N, T, k), (K, tc, k), "float64", math.nan)
+    v["mode_t"] = (("run", "time"), (N, T), (K, tc), "int8", -1)
+    return v
+
+
+_DOC = {
+    "ise_e": ("s", "int_0^T ||e||^2 dt, e = [x - xhat; g - ghat], trapezoid on the record"),
+    "diverged": ("", "run left simulation.divergence_bound or became non-finite"),
+    "switches": ("", "number of mode switches of the run's path"),
+    "time_in_mode": ("s", "time spent in each mode (exact, from the path)"),
+    "state_error_norm": ("", "||x - xhat|| on the decimated record"),
+    "fault_error_norm": ("", "||g - ghat|| on the decimated record"),
+    "attitude": ("rad", "x1 (the attitude for the quadrotor) on the decimated record"),
+    "mode_t": ("", "mode at the record times, 0-based (files show mode + 1); -1 diverged"),
+}
+
+
+def create_store(out: Path, lay: CampaignLayout, attrs: dict, scenario_hash: str,
+                 seed: int) -> Ledger:
+    """Create ``out`` (absent or an empty directory) with an empty store and ledger, atomically.
+
+    Everything is built in a staging directory beside ``out`` and renamed into place.
+    """
+    import zarr
+
+    out = Path(out)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    tmp = Path(tempfile.mkdtemp(prefix=f".{out.name}.", suffix=".staging", dir=out.parent))
+    try:
+        g = zarr.open_group(str(tmp / STORE_NAME), mode="w", zarr_format=3)
+        g.attrs.update(attrs)
+        for name, (dims, shape, chunks, dtype, fill) in _variables(lay).items():
+            a = g.create_array(name, shape=shape, chunks=chunks, dtype=dtype, fill_value=fill,
+                               dimension_names=dims)
+            unit, desc = _DOC.get(name, ("", "metric of mjftc.metrics.run_metrics"))
+            a.attrs.update({"units": unit, "description": desc})
+        for name, vals, unit in (("run", np.arange(lay.n_runs), ""),
+                                 ("time", np.arange(lay.n_time) * lay.record_step, "s"),
+                                 ("mode", np.arange(1, lay.n_modes + 1), ""),
+                                 ("axis", np.array(lay.axes, dtype=str), "")):
+            a = g.create_array(name, shape=vals.shape, chunks=vals.shape if vals.size else (1,),
+                               dtype=vals.dtype if name != "axis" else str,
+                               dimension_names=(name,))
+            a[...] = vals
+            a.attrs["units"] = unit
+        import warnings
+
+        with warnings.catch_warnings():  # "consolidated metadata is not in the v3 spec"
+            warnings.simplefilter("ignore")
+            zarr.consolidate_metadata(str(tmp / STORE_NAME))
+        led = Ledger(tmp / LEDGER_NAME, scenario_hash, int(seed), lay, set())
+        led.save()
+        if out.exists():
+            out.rmdir()  # only an empty directory gets here
+        os.replace(tmp, out)
+    except BaseException:
+        shutil.rmtree(tmp, ignore_errors=True)
+        raise
+    led.path = out / LEDGER_NAME
+    return led
+
+
+def open_store(out: Path, mode: str = "r+"):
+    import zarr
+
+    return zarr.open_group(str(Path(out) / STORE_NAME), mode=mode, zarr_format=3)
+
+
+def write_chunk(group, lay: CampaignLayout, c: int, data: dict) -> None:
+    """Write the arrays of chunk ``c`` into their (disjoint) region of every variable."""
+    lo, hi = lay.bounds(c)
+    for name, arr in data.items():
+        a = group[name]
+        if arr.shape[0] != hi - lo:
+            raise ValueError(f"chunk {c}: {name} has {arr.shape[0]} runs, expected {hi - lo}")
+        a[lo:hi] = arr

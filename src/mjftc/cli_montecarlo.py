@@ -1,0 +1,91 @@
+"""``mjftc montecarlo``: chunked, resumable Monte Carlo campaigns (local processes or Dask)."""
+
+
+import sys
+from pathlib import Path
+from typing import Annotated
+
+import typer
+
+
+def _progress_bar():
+    """A rich progress bar (runs/s, ETA) on a TTY; None (quiet) otherwise."""
+    if not sys.stderr.isatty():
+        return None, None
+    from rich.console import Console
+    from rich.progress import (
+        BarColumn,
+        MofNCompleteColumn,
+        Progress,
+        TextColumn,
+        TimeElapsedColumn,
+        TimeRemainingColumn,
+    )
+
+    class _Rate(TextColumn):
+        def render(self, task):
+            from rich.text import Text
+
+            sp = task.finished_speed or task.speed
+            return Text(f"{sp:,.0f} runs/s" if sp else "- runs/s")
+
+    prog = Progress(TextColumn("montecarlo"), BarColumn(), MofNCompleteColumn(), _Rate(""),
+                    TimeElapsedColumn(), TextColumn("ETA"), TimeRemainingColumn(),
+                    console=Console(stderr=True), transient=False)
+    state = {}
+
+    def cb(done, total):
+        if "task" not in state:
+            state["task"] = prog.add_task("runs", total=total, completed=done)
+        else:
+            prog.update(state["task"], completed=done)
+
+    return prog, cb
+
+
+def register(app: typer.Typer) -> None:
+    from .cli import Scenario_, guarded
+
+    @app.command()
+    @guarded
+    def montecarlo(
+        scenario: Scenario_,
+        runs: Annotated[int, typer.Option("--runs", help="number of runs N")],
+        out: Annotated[Path, typer.Option("--out", help="campaign directory")],
+        seed: Annotated[int | None, typer.Option(help="overrides simulation.seed")] = None,
+        chunk: Annotated[int, typer.Option(help="runs per chunk (commit unit)")] = 256,
+        workers: Annotated[int, typer.Option(help="local worker processes")] = 1,
+        scheduler: Annotated[str | None, typer.Option(
+            help="Dask scheduler address, e.g. tcp://127.0.0.1:8786")] = None,
+        resume: Annotated[bool, typer.Option("--resume", help="complete missing chunks of an "
+                                             "existing campaign in --out")] = False,
+    ):
+        """Monte Carlo campaign: DIR/campaign.zarr, DIR/summary.json, DIR/figures/."""
+        from .campaign import storage
+        from .campaign.montecarlo import run_campaign
+
+        prog, cb = _progress_bar()
+        try:
+            if prog is not None:
+                prog.start()
+            s = run_campaign(scenario, out, runs=runs, seed=seed, chunk=chunk, workers=workers,
+                             scheduler=scheduler, resume=resume, progress=cb)
+        except KeyboardInterrupt:
+            if prog is not None:
+                prog.stop()
+            try:
+                led = storage.open_ledger(out)
+                typer.echo(f"interrupted: {len(led.completed)} of {led.layout.n_chunks} chunks "
+                           f"committed in {out}; complete it with --resume", err=True)
+            except Exception:  # noqa: BLE001 - nothing was created yet
+                typer.echo("interrupted", err=True)
+            raise typer.Exit(130) from None
+        finally:
+            if prog is not None:
+                prog.stop()
+        ie = s["ise_e"]
+        ci = ie["ci95"]
+        ci_s = f" [{ci[0]:.4g}, {ci[1]:.4g}]" if ci else ""
+        mean_s = f"{ie['mean']:.4g}" if ie["mean"] is not None else "n/a"
+        typer.echo(f"wrote {out}: {s['runs_completed']} runs, {s['diverged']['count']} diverged; "
+                   f"E int ||e||^2 dt = {mean_s}{ci_s} (95 % CI)")
