@@ -221,13 +221,26 @@ class SignalSet:
     uses_params: bool
 
     def evaluate(self, channel: str, t, params=None) -> np.ndarray:
-        """Values of ``channel`` at times ``t``: array (len(t), dim)."""
+        """Values of ``channel`` at times ``t``: array (len(t), dim).
+
+        Identical component programs (e.g. the same signal on three axes) run once.
+        """
         t = np.atleast_1d(np.asarray(t, dtype=float))
         sl = self.channels[channel]
         prm = np.zeros(max(len(self.params), 1)) if params is None else np.asarray(params, float)
         out = np.empty((t.size, sl.stop - sl.start))
-        eval_programs(self.code, self.consts, self.starts, self.cstarts, sl.start, sl.stop,
-                      t, prm, out)
+        first: dict = {}
+        for j in range(sl.start, sl.stop):
+            key = (self.code[2 * self.starts[j]:2 * self.starts[j + 1]].tobytes(),
+                   self.consts[self.cstarts[j]:self.cstarts[j + 1]].tobytes())
+            if key in first:
+                out[:, j - sl.start] = out[:, first[key] - sl.start]
+                continue
+            first[key] = j
+            col = np.empty((t.size, 1))
+            eval_programs(self.code, self.consts, self.starts, self.cstarts, j, j + 1, t, prm,
+                          col)
+            out[:, j - sl.start] = col[:, 0]
         return out
 
 
@@ -317,9 +330,11 @@ def _func1(fid, a):
 
 
 @numba.njit(cache=True, error_model="numpy")
-def eval_program(code, consts, start, stop, cstart, t, params):
-    """Run one compiled program (pairs ``code[2*start:2*stop]``) at time ``t``."""
-    stack = np.empty(STACK)
+def eval_program(code, consts, start, stop, cstart, t, params, stack):
+    """Run one compiled program (pairs ``code[2*start:2*stop]``) at time ``t``.
+
+    ``stack`` is caller-provided work space of length ``STACK`` (no allocation per call).
+    """
     sp = 0
     for k in range(start, stop):
         op = code[2 * k]
@@ -373,7 +388,8 @@ def eval_program(code, consts, start, stop, cstart, t, params):
 @numba.njit(cache=True, error_model="numpy")
 def eval_programs(code, consts, starts, cstarts, first, last, t, params, out):
     """Evaluate programs ``first..last-1`` at each time ``t[i]`` into ``out[i, :]``."""
+    stack = np.empty(STACK)
     for i in range(t.size):
         for j in range(first, last):
             out[i, j - first] = eval_program(code, consts, starts[j], starts[j + 1],
-                                             cstarts[j], t[i], params)
+                                             cstarts[j], t[i], params, stack)

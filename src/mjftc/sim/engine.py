@@ -58,23 +58,30 @@ def simulate_problem(
     Kg = np.einsum("ab,ibp->iap", g.Lambda, g.T)  # Lambda T_i
     Phi, Gu, Ge = discretize_observer(sysm.A, sysm.B, sysm.C, sysm.F, g.L, Kg, g.zeta, Ts)
     nrec = K // record_every + 1
-    o_mode = np.empty((nrec, R), np.int64)
-    o_x = np.empty((nrec, n, R))
-    o_xh = np.empty((nrec, n, R))
-    o_g = np.empty((nrec, r, R))
-    o_gh = np.empty((nrec, r, R))
-    o_u = np.empty((nrec, m, R))
+    o_mode = np.empty((R, nrec), np.int64)
+    o_x = np.empty((R, nrec, n))
+    o_xh = np.empty((R, nrec, n))
+    o_g = np.empty((R, nrec, r))
+    o_gh = np.empty((R, nrec, r))
+    o_u = np.empty((R, nrec, m))
     status = np.empty(R, np.int64)
     dstep = np.empty(R, np.int64)
     dstate = np.empty(R, np.int64)
     s = problem.signals
+    if problem.per_run_signals:
+        tab_g = tab_f = np.zeros((1, 1))
+    else:  # time-only signals, tabulated once on the half-step grid, shared by all runs
+        tj = np.arange(2 * S * (K + 1) + 1) * (0.5 * Ts / S)
+        prm0 = prm[:, 0] if R else np.zeros(P)
+        tab_g = np.ascontiguousarray(s.evaluate("g", tj, prm0))
+        tab_f = np.ascontiguousarray(s.evaluate("f", tj, prm0))
     run_kernel(
         sysm.A, sysm.B, sysm.F, sysm.C,
         Phi, Gu, Ge, Kg, float(g.zeta),
         c.law, so.A21, so.A22, so.B2pinv, so.F2, c.xd, c.k1inv, c.k2, c.k2inv, c.pq, c.gamma,
         c.epsilon, c.chi, c.eta, c.phi, c.z2_floor, c.c, c.kp, c.kd,
         s.code, s.consts, s.starts, s.cstarts, s.channels["g"].start, s.channels["g"].stop,
-        s.channels["f"].start, s.channels["f"].stop, prm, problem.per_run_signals,
+        s.channels["f"].start, s.channels["f"].stop, prm, problem.per_run_signals, tab_g, tab_f,
         pt, pm, poff, np.ascontiguousarray(x0), xh0, gh0,
         Ts, K, S, int(record_every), float(problem.scenario.simulation.divergence_bound),
         o_mode, o_x, o_xh, o_g, o_gh, o_u, status, dstep, dstate,
@@ -82,7 +89,5 @@ def simulate_problem(
     t = np.arange(nrec) * record_every * Ts
     return SimResult(
         problem=problem, seed=int(seed), runs=idx, t=t,
-        mode=o_mode.T.copy(), x=o_x.transpose(2, 0, 1).copy(), xhat=o_xh.transpose(2, 0, 1).copy(),
-        g=o_g.transpose(2, 0, 1).copy(), ghat=o_gh.transpose(2, 0, 1).copy(),
-        u=o_u.transpose(2, 0, 1).copy(), diverged=status.astype(bool),
+        mode=o_mode, x=o_x, xhat=o_xh, g=o_g, ghat=o_gh, u=o_u, diverged=status.astype(bool),
         div_step=dstep, div_state=dstate, paths=drawn, record_every=int(record_every))

@@ -1,21 +1,27 @@
 """The compiled closed-loop kernel: plant, observer and controller over a batch of runs.
 
-Layout: every array that varies per run has the run index last (``x[i, r]``), so the loops
-over the runs of a block are innermost and contiguous and the compiler can vectorise across
-runs. Blocks of ``LANES`` runs are distributed over threads with ``prange``. Every run's
-arithmetic is independent of the other runs of its block, so a run's trajectory does not
-depend on the block size, the chunking or the thread count.
+Layout: every array that varies per run has the run index last (``x[i, q]``), and every hot
+loop runs over the lanes of a block innermost (``for i: for j: for q``) with per-lane
+accumulators, so LLVM vectorises across runs. Blocks of ``LANES`` runs go to threads with
+``prange``. The fractional powers of the sliding-mode laws use :func:`_vlog` / :func:`_vexp`,
+written in plain IEEE arithmetic on lane arrays (bit-level range reduction through int64
+views, then polynomials; about 1e-16 relative error), because calls to the C library's
+``exp``/``log`` cannot be vectorised here (no SVML). No fast-math flags: a lane computes the
+same bits whether it runs in a vector register or in a scalar remainder, so a run's
+trajectory does not depend on the block size, the chunking or the thread count.
 
 One control interval [t_k, t_k + Ts] (the flight computer's cycle):
 
 1. sample y_k = C_i x(t_k) and e_y = y_k - C_i xhat_k (mode i = r(t_k) is known);
-2. control u_k from (xhat_k, ghat_k) by the law of :mod:`mjftc.control.laws`, held (ZOH);
+2. control u_k from (xhat_k, ghat_k) by the law of :mod:`mjftc.control.laws`, held (ZOH)
    (ghat_k = eta_k + zeta K_i e_y,k, the FAFE law (28) in integrated form);
 3. observer (26) with (28), state z = [xhat; eta]: exact model propagation with u + f and
    the innovation held (see :mod:`mjftc.estimation.adaptive`):
    z_{k+1} = Phi_i z_k + Gu_i (u_k + f_k) + Ge_i e_y,k;
 4. plant (17) by RK4, ``S`` steps per segment, the interval split at each mode switch so the
    plant switches at the exact sampled instant.
+
+The known f used by controller and observer is its Simpson average over the coming interval.
 """
 
 from __future__ import annotations
@@ -26,7 +32,7 @@ import numba
 import numpy as np
 from numba import prange
 
-from ..model.signals import eval_program
+from ..model.signals import STACK, eval_program
 
 LANES = 64
 
@@ -35,16 +41,74 @@ LAW_NFTSM, LAW_NTSM, LAW_SMC, LAW_PD = 0, 1, 2, 3
 
 _opts = dict(cache=True, error_model="numpy", nogil=True)
 
+_LN2_HI = 6.93147180369123816490e-01
+_LN2_LO = 1.90821492927058770002e-10
+_INV_LN2 = 1.44269504088896338700e00
+_SQRT2 = 1.4142135623730951
+_ROUND = 6755399441055744.0  # 1.5 * 2^52: x + _ROUND rounds x to an integer in the low bits
+_TINY = 1e-300
 
-@numba.njit(inline="always", **_opts)
-def _pw(z, a):
-    """|z|^a for a > 0, branch-free (0 at z = 0): exp(a log|z|)."""
-    return math.exp(a * math.log(abs(z) + 1e-300))
+
+@numba.njit(**_opts)
+def _vlog(x, out, nl, mf, mi):
+    """out[q] = log(x[q]) for normal x[q] > 0, vectorisable (mf/mi: float/int64 views)."""
+    for q in range(nl):
+        mf[q] = x[q]
+    for q in range(nl):
+        b = mi[q]
+        e = ((b >> 52) & 0x7FF) - 1023
+        mi[q] = (b & 0xFFFFFFFFFFFFF) | 0x3FF0000000000000
+        out[q] = float(e)
+    for q in range(nl):
+        m = mf[q]  # in [1, 2)
+        e = out[q]
+        big = m > _SQRT2
+        m = m * 0.5 if big else m
+        e = e + 1.0 if big else e
+        s = (m - 1.0) / (m + 1.0)  # |s| <= 0.1716
+        s2 = s * s
+        p = 1.0 / 21.0
+        p = p * s2 + 1.0 / 19.0
+        p = p * s2 + 1.0 / 17.0
+        p = p * s2 + 1.0 / 15.0
+        p = p * s2 + 1.0 / 13.0
+        p = p * s2 + 1.0 / 11.0
+        p = p * s2 + 1.0 / 9.0
+        p = p * s2 + 1.0 / 7.0
+        p = p * s2 + 1.0 / 5.0
+        p = p * s2 + 1.0 / 3.0
+        p = p * s2 + 1.0
+        out[q] = e * _LN2_HI + (2.0 * s * p + e * _LN2_LO)
 
 
-@numba.njit(inline="always", **_opts)
-def _sat(v):
-    return min(1.0, max(-1.0, v))
+@numba.njit(**_opts)
+def _vexp(x, out, nl, mf, mi):
+    """out[q] = exp(x[q]) for x in [-708, 709] (clamped), vectorisable."""
+    for q in range(nl):
+        v = min(709.0, max(-708.0, x[q]))
+        t = v * _INV_LN2 + _ROUND
+        mf[q] = t
+        k = t - _ROUND  # round(v / ln 2), exactly an integer
+        r = (v - k * _LN2_HI) - k * _LN2_LO  # |r| <= 0.347
+        p = 1.0 / 6227020800.0
+        p = p * r + 1.0 / 479001600.0
+        p = p * r + 1.0 / 39916800.0
+        p = p * r + 1.0 / 3628800.0
+        p = p * r + 1.0 / 362880.0
+        p = p * r + 1.0 / 40320.0
+        p = p * r + 1.0 / 5040.0
+        p = p * r + 1.0 / 720.0
+        p = p * r + 1.0 / 120.0
+        p = p * r + 1.0 / 24.0
+        p = p * r + 1.0 / 6.0
+        p = p * r + 0.5
+        p = p * r + 1.0
+        p = p * r + 1.0
+        out[q] = p
+    for q in range(nl):
+        mi[q] = (mi[q] + 1023) << 52  # 2^k from the integer in the low bits
+    for q in range(nl):
+        out[q] = out[q] * mf[q]
 
 
 @numba.njit(inline="always", **_opts)
@@ -56,10 +120,43 @@ def _advance(q, tnow, mode, ptr, path_t, path_m, end):
 
 
 @numba.njit(**_opts)
-def _eval_signals(code, consts, starts, cstarts, first, last, t, params, out, j):
+def _load_lane(q, md, A, B, C, K, Phi, Gu, Ge, A21, A22, F2, B2pinv,
+               Al, Bl, Cl, Kl, Phl, Gul, Gel, A21l, A22l, F2l, B2l):
+    """Copy mode md's matrices into lane q of the lane-major copies."""
+    for i in range(A.shape[1]):
+        for j in range(A.shape[2]):
+            Al[i, j, q] = A[md, i, j]
+        for j in range(B.shape[2]):
+            Bl[i, j, q] = B[md, i, j]
+    for i in range(C.shape[1]):
+        for j in range(C.shape[2]):
+            Cl[i, j, q] = C[md, i, j]
+    for i in range(K.shape[1]):
+        for j in range(K.shape[2]):
+            Kl[i, j, q] = K[md, i, j]
+    for i in range(Phi.shape[1]):
+        for j in range(Phi.shape[2]):
+            Phl[i, j, q] = Phi[md, i, j]
+        for j in range(Gu.shape[2]):
+            Gul[i, j, q] = Gu[md, i, j]
+        for j in range(Ge.shape[2]):
+            Gel[i, j, q] = Ge[md, i, j]
+    for i in range(A21.shape[1]):
+        for j in range(A21.shape[2]):
+            A21l[i, j, q] = A21[md, i, j]
+            A22l[i, j, q] = A22[md, i, j]
+        for j in range(F2.shape[2]):
+            F2l[i, j, q] = F2[md, i, j]
+    for i in range(B2pinv.shape[1]):
+        for j in range(B2pinv.shape[2]):
+            B2l[i, j, q] = B2pinv[md, i, j]
+
+
+@numba.njit(**_opts)
+def _eval_signals(code, consts, starts, cstarts, first, last, t, params, out, j, stack):
     for c in range(first, last):
         out[j, c - first] = eval_program(code, consts, starts[c], starts[c + 1], cstarts[c], t,
-                                         params)
+                                         params, stack)
 
 
 @numba.njit(parallel=True, **_opts)
@@ -71,29 +168,35 @@ def run_kernel(
     # controller, second-order form (29)
     law, A21, A22, B2pinv, F2, xd, k1inv, k2, k2inv, pq, gam, eps, chi, eta, phi, z2floor,
     c_smc, kp, kd,
-    # signals: compiled programs, channel slices, per-run parameters (P, R)
-    code, consts, starts, cstarts, g0, g1, f0, f1, params, per_run_signals,
+    # signals: compiled programs, channel slices, per-run parameters (P, R), and, when no
+    # signal depends on a per-run parameter, their table on the half-step grid j * Ts/(2S):
+    # tab_g (2 S (K + 1) + 1, r), tab_f (2 S (K + 1) + 1, m)
+    code, consts, starts, cstarts, g0, g1, f0, f1, params, per_run_signals, tab_g, tab_f,
     # mode paths, ragged: times/modes of run r are [off[r], off[r+1])
     path_t, path_m, path_off,
     # initial conditions (n, R), (n, R), (r, R): eta_0 = ghat_0 (e_y(0) term added at k = 0)
     x0, xhat0, ghat0,
     # time grid
     Ts, nsteps, S, rec_every, bound,
-    # outputs
+    # outputs, (R, nrec) and (R, nrec, dim)
     o_mode, o_x, o_xhat, o_g, o_ghat, o_u, status, div_step, div_state,
 ):
+    N = A.shape[0]
     n = A.shape[1]
     m = B.shape[2]
     r = F.shape[2]
     p = C.shape[1]
     kk = A21.shape[1]
+    nz = n + r
     R = x0.shape[1]
     nblocks = (R + LANES - 1) // LANES
     nsig_g = g1 - g0
     nsig_f = f1 - f0
+    nst = 2 * S + 1
     for b in prange(nblocks):
         lo = b * LANES
         nl = min(LANES, R - lo)
+        stack = np.empty(STACK)
         x = np.empty((n, nl))
         xh = np.empty((n, nl))
         gh = np.empty((r, nl))
@@ -103,25 +206,50 @@ def run_kernel(
         u = np.empty((m, nl))
         fk = np.empty((m, nl))
         gk = np.empty((r, nl))
+        acc = np.empty(nl)
         mode = np.empty(nl, np.int64)
-        ptr = np.empty(nl, np.int64)  # index of the next switch in the path
+        ptr = np.empty(nl, np.int64)
         alive = np.ones(nl, np.bool_)
-        tc = np.empty(nl)  # current integration time of each lane
-        te = np.empty(nl)  # end of the lane's current segment
+        okv = np.empty(nl, np.bool_)
+        tc = np.empty(nl)
+        te = np.empty(nl)
         h = np.empty(nl)
         # RK4 work
-        k1 = np.empty((n, nl))
-        k2_ = np.empty((n, nl))
-        k3 = np.empty((n, nl))
-        k4 = np.empty((n, nl))
-        xs = np.empty((n + r, nl))
-        frc = np.empty((3, n, nl))  # forcing B(u+f)+Fg at the stage times t, t+h/2, t+h
-        tabg = np.empty((2 * S + 1, max(nsig_g, 1)))
-        tabf = np.empty((2 * S + 1, max(nsig_f, 1)))
+        kst = np.empty((4, n, nl))
+        xs = np.empty((nz, nl))
+        bu = np.empty((n, nl))  # B_i u, constant over the interval
+        frc = np.empty((3, n, nl))  # forcing B (u + f) + F g at the stage times
+        wmode = np.empty((N, nst, n))  # B_i f(t_s) + F_i g(t_s) per mode, regular lanes
         sg = np.empty((1, max(nsig_g, 1)))
         sf = np.empty((1, max(nsig_f, 1)))
         sf3 = np.empty((3, max(nsig_f, 1)))
-        tmp = np.empty(max(n, m, r, p, kk))
+        # control work (per lane)
+        z1 = np.empty(nl)
+        z1d = np.empty(nl)
+        z2 = np.empty(nl)
+        la = np.empty(nl)
+        lb = np.empty(nl)
+        lc = np.empty(nl)
+        ea = np.empty(nl)
+        eb = np.empty(nl)
+        ec = np.empty(nl)
+        ades = np.empty((kk, nl))
+        mf = np.empty(nl)
+        mi = mf.view(np.int64)
+        # lane-major copies of the mode-dependent matrices (refreshed when a lane switches):
+        # unit-stride loads across lanes instead of gathers A[mode[q], i, j]
+        lmode = np.full(nl, -1, np.int64)
+        Al = np.empty((n, n, nl))
+        Bl = np.empty((n, m, nl))
+        Cl = np.empty((p, n, nl))
+        Kl = np.empty((r, p, nl))
+        Phl = np.empty((nz, nz, nl))
+        Gul = np.empty((nz, m, nl))
+        Gel = np.empty((nz, p, nl))
+        A21l = np.empty((kk, kk, nl))
+        A22l = np.empty((kk, kk, nl))
+        F2l = np.empty((kk, r, nl))
+        B2l = np.empty((m, kk, nl))
         for q in range(nl):
             rr = lo + q
             for i in range(n):
@@ -137,112 +265,153 @@ def run_kernel(
         rec = 0
         for k in range(nsteps + 1):
             t = k * Ts
-            # ---- signals: g(t_k) for the record; the known f averaged over the coming interval
-            # (Simpson), which the flight computer can compute since f is a known function of t
             for q in range(nl):
-                prm = params[:, lo + q]
-                if per_run_signals or q == 0:
-                    _eval_signals(code, consts, starts, cstarts, g0, g1, t, prm, sg, 0)
-                    _eval_signals(code, consts, starts, cstarts, f0, f1, t, prm, sf3, 0)
-                    _eval_signals(code, consts, starts, cstarts, f0, f1, t + 0.5 * Ts, prm, sf3, 1)
-                    _eval_signals(code, consts, starts, cstarts, f0, f1, t + Ts, prm, sf3, 2)
+                if lmode[q] != mode[q]:
+                    _load_lane(q, mode[q], A, B, C, K, Phi, Gu, Ge, A21, A22, F2, B2pinv,
+                               Al, Bl, Cl, Kl, Phl, Gul, Gel, A21l, A22l, F2l, B2l)
+                    lmode[q] = mode[q]
+            # ---- signals: g(t_k) for the record; f averaged over the coming interval
+            if per_run_signals:
+                for q in range(nl):
+                    prm = params[:, lo + q]
+                    _eval_signals(code, consts, starts, cstarts, g0, g1, t, prm, sg, 0, stack)
+                    _eval_signals(code, consts, starts, cstarts, f0, f1, t, prm, sf3, 0, stack)
+                    _eval_signals(code, consts, starts, cstarts, f0, f1, t + 0.5 * Ts, prm,
+                                  sf3, 1, stack)
+                    _eval_signals(code, consts, starts, cstarts, f0, f1, t + Ts, prm, sf3, 2,
+                                  stack)
+                    for c in range(nsig_g):
+                        gk[c, q] = sg[0, c]
+                    for c in range(nsig_f):
+                        fk[c, q] = (sf3[0, c] + 4.0 * sf3[1, c] + sf3[2, c]) / 6.0
+            else:
+                base = 2 * S * k
                 for c in range(nsig_g):
-                    gk[c, q] = sg[0, c]
+                    v = tab_g[base, c]
+                    for q in range(nl):
+                        gk[c, q] = v
                 for c in range(nsig_f):
-                    fk[c, q] = (sf3[0, c] + 4.0 * sf3[1, c] + sf3[2, c]) / 6.0
+                    v = (tab_f[base, c] + 4.0 * tab_f[base + S, c]
+                         + tab_f[base + 2 * S, c]) / 6.0
+                    for q in range(nl):
+                        fk[c, q] = v
             # ---- 1. measurement and output error
             for a in range(p):
                 for q in range(nl):
-                    acc = 0.0
-                    acc2 = 0.0
-                    md = mode[q]
-                    for j in range(n):
-                        acc += C[md, a, j] * x[j, q]
-                        acc2 += C[md, a, j] * xh[j, q]
-                    y[a, q] = acc
-                    ey[a, q] = acc - acc2
-            # ghat_k = eta_k + zeta K_i e_y,k  (eq. (28) integrated; the first sample has no
-            # e_y history, so eta_0 = ghat_0 - zeta K e_y,0 makes ghat_0 the given initial value)
+                    y[a, q] = 0.0
+                    ey[a, q] = 0.0
+                for j in range(n):
+                    for q in range(nl):
+                        cc = Cl[a, j, q]
+                        y[a, q] += cc * x[j, q]
+                        ey[a, q] += cc * (x[j, q] - xh[j, q])
+            # ghat_k = eta_k + zeta K_i e_y,k  (eq. (28) integrated; at k = 0 eta_0 is set so
+            # that ghat_0 is the given initial value)
             for i in range(r):
                 for q in range(nl):
-                    md = mode[q]
-                    acc = 0.0
-                    for j in range(p):
-                        acc += K[md, i, j] * ey[j, q]
-                    if k == 0:
-                        etah[i, q] -= zeta * acc
-                    gh[i, q] = etah[i, q] + zeta * acc
-            # ---- 2. control law (acceleration command per axis, then the input)
+                    acc[q] = 0.0
+                for j in range(p):
+                    for q in range(nl):
+                        acc[q] += Kl[i, j, q] * ey[j, q]
+                if k == 0:
+                    for q in range(nl):
+                        etah[i, q] -= zeta * acc[q]
+                for q in range(nl):
+                    gh[i, q] = etah[i, q] + zeta * acc[q]
+            # ---- 2. control law: desired acceleration per axis, then the input
             for a in range(kk):
                 for q in range(nl):
-                    md = mode[q]
-                    z1 = xh[a, q] - xd[a]
-                    z1d = xh[kk + a, q]  # x2 - xd', xd constant
-                    z2 = z1d + chi * z1
-                    if law == LAW_PD:
-                        v = -kp * z1 - kd * z1d
-                        ades = v
-                    elif law == LAW_SMC:
-                        s = z1d + c_smc * z1
-                        ades = -c_smc * z1d - eps * s - eta * _sat(s / phi)
-                    else:
-                        ki = k1inv[a] if law == LAW_NFTSM else 0.0
-                        az1 = abs(z1)
-                        s = (z1 + ki * math.copysign(_pw(z1, gam), z1)
-                             + k2inv[a] * math.copysign(_pw(z2, pq), z2))
-                        fast = 1.0 + gam * ki * _pw(az1, gam - 1.0)
-                        # bounded form: |z2|^(1-p/q) z1' = sig(z2)^(2-p/q) - chi z1 |z2|^(1-p/q)
-                        # with the singular factor regularised by z2floor (NOTES.md item 6)
-                        reg = math.exp(0.5 * (1.0 - pq) * math.log(z2 * z2 + z2floor * z2floor))
-                        core = math.copysign(_pw(z2, 2.0 - pq), z2) - chi * z1 * reg
-                        # reaching term with eq. (37)'s factor, regularised: s' ~ -eps s
-                        v = -(k2[a] / pq) * (core * fast + reg * (eps * s + eta * _sat(s / phi)))
-                        ades = v - chi * z1d
-                    # a_des - A21 x1 - A22 x2 - F2 ghat
-                    acc = ades
-                    for j in range(kk):
-                        acc -= A21[md, a, j] * xh[j, q] + A22[md, a, j] * xh[kk + j, q]
-                    for j in range(r):
-                        acc -= F2[md, a, j] * gh[j, q]
-                    k1[a, q] = acc  # scratch: desired B2 (u + f)
+                    z1[q] = xh[a, q] - xd[a]
+                    z1d[q] = xh[kk + a, q]  # x2 - xd', xd constant
+                    z2[q] = z1d[q] + chi * z1[q]
+                if law == LAW_PD:
+                    for q in range(nl):
+                        ades[a, q] = -kp * z1[q] - kd * z1d[q]
+                elif law == LAW_SMC:
+                    for q in range(nl):
+                        s = z1d[q] + c_smc * z1[q]
+                        ades[a, q] = -c_smc * z1d[q] - eps * s - eta * min(1.0, max(-1.0, s / phi))
+                else:
+                    ki = k1inv[a] if law == LAW_NFTSM else 0.0
+                    for q in range(nl):
+                        ea[q] = abs(z1[q]) + _TINY
+                        eb[q] = abs(z2[q]) + _TINY
+                        ec[q] = z2[q] * z2[q] + z2floor * z2floor
+                    _vlog(ea, la, nl, mf, mi)
+                    _vlog(eb, lb, nl, mf, mi)
+                    _vlog(ec, lc, nl, mf, mi)
+                    for q in range(nl):
+                        la[q] = gam * la[q]
+                        lb[q] = pq * lb[q]
+                        lc[q] = 0.5 * (1.0 - pq) * lc[q]
+                    _vexp(la, ea, nl, mf, mi)  # |z1|^gamma
+                    _vexp(lb, eb, nl, mf, mi)  # |z2|^(p/q)
+                    _vexp(lc, ec, nl, mf, mi)  # |z2|_d^(1-p/q)
+                    for q in range(nl):
+                        az1 = abs(z1[q])
+                        az2 = abs(z2[q])
+                        p1 = ea[q]
+                        p2 = eb[q]
+                        reg = ec[q]
+                        s = (z1[q] + ki * math.copysign(p1, z1[q])
+                             + k2inv[a] * math.copysign(p2, z2[q]))
+                        # |z1|^(gamma-1) = |z1|^gamma / |z1|; |z2|^(2-p/q) = z2^2 / |z2|^(p/q)
+                        pg1 = p1 / az1 if az1 > 1e-200 else 0.0
+                        fast = 1.0 + gam * ki * pg1
+                        p22 = (az2 * az2) / p2 if az2 > 1e-200 else 0.0
+                        # bounded form of (36)-(37), NOTES.md item 6 (control/laws.py)
+                        core = math.copysign(p22, z2[q]) - chi * z1[q] * reg
+                        v = -(k2[a] / pq) * (core * fast + reg * (
+                            eps * s + eta * min(1.0, max(-1.0, s / phi))))
+                        ades[a, q] = v - chi * z1d[q]
+                # a_des - A21 x1 - A22 x2 - F2 ghat
+                for j in range(kk):
+                    for q in range(nl):
+                        ades[a, q] -= (A21l[a, j, q] * xh[j, q]
+                                       + A22l[a, j, q] * xh[kk + j, q])
+                for j in range(r):
+                    for q in range(nl):
+                        ades[a, q] -= F2l[a, j, q] * gh[j, q]
             for c in range(m):
                 for q in range(nl):
-                    md = mode[q]
-                    acc = 0.0
-                    for a in range(kk):
-                        acc += B2pinv[md, c, a] * k1[a, q]
-                    u[c, q] = acc - fk[c, q]
-            # ---- record
+                    u[c, q] = -fk[c, q]
+                for a in range(kk):
+                    for q in range(nl):
+                        u[c, q] += B2l[c, a, q] * ades[a, q]
+            # ---- record, straight into the (run, time, component) layout users get
             if k % rec_every == 0:
                 for q in range(nl):
                     rr = lo + q
-                    o_mode[rec, rr] = mode[q]
+                    o_mode[rr, rec] = mode[q]
                     for i in range(n):
-                        o_x[rec, i, rr] = x[i, q]
-                        o_xhat[rec, i, rr] = xh[i, q]
+                        o_x[rr, rec, i] = x[i, q]
+                        o_xhat[rr, rec, i] = xh[i, q]
                     for i in range(r):
-                        o_g[rec, i, rr] = gk[i, q]
-                        o_ghat[rec, i, rr] = gh[i, q]
+                        o_g[rr, rec, i] = gk[i, q]
+                        o_ghat[rr, rec, i] = gh[i, q]
                     for i in range(m):
-                        o_u[rec, i, rr] = u[i, q]
+                        o_u[rr, rec, i] = u[i, q]
                 rec += 1
             if k == nsteps:
                 break
             # ---- 3. observer update: z = [xhat; eta], exact model, held u + f and e_y
-            nz = n + r
             for i in range(nz):
                 for q in range(nl):
-                    md = mode[q]
-                    acc = 0.0
-                    for j in range(n):
-                        acc += Phi[md, i, j] * xh[j, q]
-                    for j in range(r):
-                        acc += Phi[md, i, n + j] * etah[j, q]
-                    for j in range(m):
-                        acc += Gu[md, i, j] * (u[j, q] + fk[j, q])
-                    for j in range(p):
-                        acc += Ge[md, i, j] * ey[j, q]
-                    xs[i, q] = acc
+                    acc[q] = 0.0
+                for j in range(n):
+                    for q in range(nl):
+                        acc[q] += Phl[i, j, q] * xh[j, q]
+                for j in range(r):
+                    for q in range(nl):
+                        acc[q] += Phl[i, n + j, q] * etah[j, q]
+                for j in range(m):
+                    for q in range(nl):
+                        acc[q] += Gul[i, j, q] * (u[j, q] + fk[j, q])
+                for j in range(p):
+                    for q in range(nl):
+                        acc[q] += Gel[i, j, q] * ey[j, q]
+                for q in range(nl):
+                    xs[i, q] = acc[q]
             for i in range(n):
                 for q in range(nl):
                     xh[i, q] = xs[i, q]
@@ -251,19 +420,27 @@ def run_kernel(
                     etah[i, q] = xs[n + i, q]
             # ---- 4. plant over [t, t + Ts], split at switches
             tend = (k + 1) * Ts
-            hreg = Ts / S
             if not per_run_signals:
-                prm = params[:, lo]
-                for j in range(2 * S + 1):
-                    tj = t + 0.5 * j * hreg
-                    _eval_signals(code, consts, starts, cstarts, g0, g1, tj, prm, tabg, j)
-                    _eval_signals(code, consts, starts, cstarts, f0, f1, tj, prm, tabf, j)
+                base = 2 * S * k
+                for md in range(N):
+                    for j in range(nst):
+                        for i in range(n):
+                            v = 0.0
+                            for c in range(nsig_f):
+                                v += B[md, i, c] * tab_f[base + j, c]
+                            for c in range(nsig_g):
+                                v += F[md, i, c] * tab_g[base + j, c]
+                            wmode[md, j, i] = v
             for q in range(nl):
                 tc[q] = t
             while True:
                 busy = False
                 for q in range(nl):
                     _advance(q, tc[q], mode, ptr, path_t, path_m, path_off[lo + q + 1])
+                    if lmode[q] != mode[q]:
+                        _load_lane(q, mode[q], A, B, C, K, Phi, Gu, Ge, A21, A22, F2, B2pinv,
+                                   Al, Bl, Cl, Kl, Phl, Gul, Gel, A21l, A22l, F2l, B2l)
+                        lmode[q] = mode[q]
                     nxt = path_t[ptr[q]] if ptr[q] < path_off[lo + q + 1] else math.inf
                     te[q] = min(nxt, tend)
                     h[q] = (te[q] - tc[q]) / S
@@ -271,78 +448,80 @@ def run_kernel(
                         busy = True
                 if not busy:
                     break
-                for st in range(S):
-                    # forcing at the three stage times of this sub-step, per lane
+                # lanes on the regular grid (no switch, shared signals) use wmode
+                regular_all = not per_run_signals
+                if regular_all:
                     for q in range(nl):
-                        md = mode[q]
-                        regular = (not per_run_signals) and tc[q] == t and te[q] == tend
-                        prm = params[:, lo + q]
+                        if not (tc[q] == t and te[q] == tend):
+                            regular_all = False
+                for i in range(n):
+                    for q in range(nl):
+                        acc[q] = 0.0
+                    for j in range(m):
+                        for q in range(nl):
+                            acc[q] += Bl[i, j, q] * u[j, q]
+                    for q in range(nl):
+                        bu[i, q] = acc[q]
+                for st in range(S):
+                    # forcing at the three stage times of this sub-step
+                    if regular_all:
                         for sidx in range(3):
-                            if h[q] == 0.0:
-                                for i in range(n):
-                                    frc[sidx, i, q] = 0.0
-                                continue
-                            if regular:
-                                j = 2 * st + sidx
-                                for c in range(nsig_g):
-                                    sg[0, c] = tabg[j, c]
-                                for c in range(nsig_f):
-                                    sf[0, c] = tabf[j, c]
-                            else:
+                            jj = 2 * st + sidx
+                            for i in range(n):
+                                for q in range(nl):
+                                    frc[sidx, i, q] = bu[i, q] + wmode[mode[q], jj, i]
+                    else:
+                        for q in range(nl):
+                            md = mode[q]
+                            regular = ((not per_run_signals) and tc[q] == t
+                                       and te[q] == tend)
+                            prm = params[:, lo + q]
+                            for sidx in range(3):
+                                if h[q] == 0.0:
+                                    for i in range(n):
+                                        frc[sidx, i, q] = 0.0
+                                    continue
+                                if regular:
+                                    jj = 2 * st + sidx
+                                    for i in range(n):
+                                        frc[sidx, i, q] = bu[i, q] + wmode[md, jj, i]
+                                    continue
                                 ts_ = tc[q] + (st + 0.5 * sidx) * h[q]
                                 _eval_signals(code, consts, starts, cstarts, g0, g1, ts_, prm,
-                                              sg, 0)
+                                              sg, 0, stack)
                                 _eval_signals(code, consts, starts, cstarts, f0, f1, ts_, prm,
-                                              sf, 0)
+                                              sf, 0, stack)
+                                for i in range(n):
+                                    v = bu[i, q]
+                                    for j2 in range(nsig_f):
+                                        v += B[md, i, j2] * sf[0, j2]
+                                    for j2 in range(nsig_g):
+                                        v += F[md, i, j2] * sg[0, j2]
+                                    frc[sidx, i, q] = v
+                    # RK4 stages: k1 at x, k2 and k3 at the midpoint, k4 at the end
+                    for stage in range(4):
+                        sidx = 0 if stage == 0 else (1 if stage < 3 else 2)
+                        if stage == 0:
                             for i in range(n):
-                                acc = 0.0
-                                for j2 in range(m):
-                                    acc += B[md, i, j2] * (u[j2, q] + sf[0, j2])
-                                for j2 in range(r):
-                                    acc += F[md, i, j2] * sg[0, j2]
-                                frc[sidx, i, q] = acc
-                    # RK4 stages, vectorised over lanes
-                    for i in range(n):
-                        for q in range(nl):
-                            md = mode[q]
-                            acc = frc[0, i, q]
+                                for q in range(nl):
+                                    xs[i, q] = x[i, q]
+                        else:
+                            cstep = 0.5 if stage < 3 else 1.0
+                            for i in range(n):
+                                for q in range(nl):
+                                    xs[i, q] = x[i, q] + cstep * h[q] * kst[stage - 1, i, q]
+                        for i in range(n):
+                            for q in range(nl):
+                                acc[q] = frc[sidx, i, q]
                             for j in range(n):
-                                acc += A[md, i, j] * x[j, q]
-                            k1[i, q] = acc
+                                for q in range(nl):
+                                    acc[q] += Al[i, j, q] * xs[j, q]
+                            for q in range(nl):
+                                kst[stage, i, q] = acc[q]
                     for i in range(n):
                         for q in range(nl):
-                            xs[i, q] = x[i, q] + 0.5 * h[q] * k1[i, q]
-                    for i in range(n):
-                        for q in range(nl):
-                            md = mode[q]
-                            acc = frc[1, i, q]
-                            for j in range(n):
-                                acc += A[md, i, j] * xs[j, q]
-                            k2_[i, q] = acc
-                    for i in range(n):
-                        for q in range(nl):
-                            xs[i, q] = x[i, q] + 0.5 * h[q] * k2_[i, q]
-                    for i in range(n):
-                        for q in range(nl):
-                            md = mode[q]
-                            acc = frc[1, i, q]
-                            for j in range(n):
-                                acc += A[md, i, j] * xs[j, q]
-                            k3[i, q] = acc
-                    for i in range(n):
-                        for q in range(nl):
-                            xs[i, q] = x[i, q] + h[q] * k3[i, q]
-                    for i in range(n):
-                        for q in range(nl):
-                            md = mode[q]
-                            acc = frc[2, i, q]
-                            for j in range(n):
-                                acc += A[md, i, j] * xs[j, q]
-                            k4[i, q] = acc
-                    for i in range(n):
-                        for q in range(nl):
-                            x[i, q] += (h[q] / 6.0) * (k1[i, q] + 2.0 * k2_[i, q]
-                                                       + 2.0 * k3[i, q] + k4[i, q])
+                            x[i, q] += (h[q] / 6.0) * (kst[0, i, q] + 2.0 * kst[1, i, q]
+                                                       + 2.0 * kst[2, i, q] + kst[3, i, q])
                 for q in range(nl):
                     tc[q] = te[q]
             # a switch exactly at t_{k+1} holds from t_{k+1} on (right-continuous path)
@@ -350,12 +529,18 @@ def run_kernel(
                 _advance(q, tend, mode, ptr, path_t, path_m, path_off[lo + q + 1])
             # ---- divergence: non-finite or beyond the bound stops the lane
             for q in range(nl):
-                if alive[q]:
+                okv[q] = True
+            for i in range(n):
+                for q in range(nl):
+                    okv[q] = okv[q] and abs(x[i, q]) <= bound and abs(xh[i, q]) <= bound
+            for i in range(r):
+                for q in range(nl):
+                    okv[q] = okv[q] and abs(etah[i, q]) <= bound
+            for q in range(nl):
+                if alive[q] and not okv[q]:
                     bad = -1
                     for i in range(n):
-                        v1 = x[i, q]
-                        v2 = xh[i, q]
-                        if not (abs(v1) <= bound and abs(v2) <= bound):
+                        if not (abs(x[i, q]) <= bound and abs(xh[i, q]) <= bound):
                             bad = i
                             break
                     if bad < 0:
@@ -363,12 +548,11 @@ def run_kernel(
                             if not abs(etah[i, q]) <= bound:
                                 bad = n + i
                                 break
-                    if bad >= 0:
-                        rr = lo + q
-                        alive[q] = False
-                        status[rr] = 1
-                        div_step[rr] = k + 1
-                        div_state[rr] = bad
+                    rr = lo + q
+                    alive[q] = False
+                    status[rr] = 1
+                    div_step[rr] = k + 1
+                    div_state[rr] = bad
                 if not alive[q]:
                     for i in range(n):
                         x[i, q] = 0.0
