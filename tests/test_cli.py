@@ -210,3 +210,28 @@ def test_system_not_in_second_order_form_is_one_clear_line(tmp_path):
     r = run("simulate", src, "--out", tmp_path / "o")
     assert r.exit_code == 2, r.stdout + r.stderr
     assert "second-order form" in r.stderr and len(r.stderr.strip().splitlines()) == 1
+
+
+def test_batch_metrics_equal_per_run_definitions(paper):
+    """Vectorised metrics over runs against the scalar definitions, run by run, including a
+    diverged run (NaN tail)."""
+    from mjftc.metrics import batch_metrics, rms, settling_time
+    from mjftc.setup import build_problem
+    from mjftc.sim.engine import simulate_problem
+
+    sc = paper.model_copy(deep=True)
+    sc.simulation.horizon = 1.0
+    # the yaw rate peaks near 3.7 rad/s for psi(0) = 0.5: some runs cross the bound, some not
+    sc.simulation.divergence_bound = 3.7
+    sc.randomize.x0_spread = [0.05, 0.05, 0.1, 0, 0, 0]
+    pb = build_problem(sc)
+    res = simulate_problem(pb, seed=5, runs=12)
+    assert res.diverged.any() and not res.diverged.all()
+    b = batch_metrics(res)
+    for q in range(12):
+        for i, name in enumerate(pb.system.state_names):
+            st = settling_time(res.t, res.x[q, :, i], 0.0, sc.simulation.settle_band)
+            got = b["states"][name]["settling_time"][q]
+            assert (st is None and np.isnan(got)) or st == got
+        eg = res.g[q] - res.ghat[q]
+        np.testing.assert_allclose(b["fault_estimation_error"]["rms_per_channel"][q], rms(eg))

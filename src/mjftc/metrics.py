@@ -89,6 +89,8 @@ def response_time(t, err, amplitude, t_onset, fraction=0.1):
 def _clean(v):
     if isinstance(v, (np.floating, float)):
         return None if not math.isfinite(float(v)) else float(v)
+    if isinstance(v, np.integer):
+        return int(v)
     if isinstance(v, np.ndarray):
         return [_clean(x) for x in v.tolist()]
     if isinstance(v, list):
@@ -98,30 +100,89 @@ def _clean(v):
     return v
 
 
-def run_metrics(res, q: int = 0) -> dict:
-    """The ``metrics.json`` dictionary of run ``q`` of a :class:`~mjftc.sim.result.SimResult`."""
+def settling_times(t, y, ref, band) -> np.ndarray:
+    """:func:`settling_time` for every row of ``y`` (runs, time) at once; NaN for never.
+
+    NaN samples (after a divergence) end a row's record.
+    """
+    y = np.asarray(y, float)
+    valid = np.isfinite(y)
+    outside = (np.abs(y - ref) > band) & valid
+    T = y.shape[1]
+    nvalid = valid.sum(axis=1)
+    any_out = outside.any(axis=1)
+    last_out = T - 1 - np.argmax(outside[:, ::-1], axis=1)
+    k = np.where(any_out, last_out + 1, 0)
+    ok = (nvalid > 0) & (k < nvalid)
+    return np.where(ok, np.asarray(t)[np.minimum(k, T - 1)], np.nan)
+
+
+def _nanmax(a, axis):
+    import warnings
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", RuntimeWarning)
+        return np.nanmax(a, axis=axis)
+
+
+def batch_metrics(res) -> dict:
+    """The metrics of ``metrics.json`` for all runs at once: leaves are arrays over runs,
+    (R,) for a number and (R, c) for a per-component list. See the module docstring."""
+    pb = res.problem
+    sysm = pb.system
+    t = res.t
+    x, xh, g, gh, u = res.x, res.xhat, res.g, res.ghat, res.u
+    R = x.shape[0]
+    k = pb.second_order.k
+    ref = np.concatenate([pb.control.xd, np.zeros(sysm.n - k)])
+    band = pb.scenario.simulation.settle_band
+    valid = np.isfinite(x[:, :, 0])
+    last = np.maximum(valid.sum(axis=1) - 1, 0)
+    states = {}
+    for i, name in enumerate(sysm.state_names):
+        fin = x[np.arange(R), last, i]
+        states[name] = {"settling_time": settling_times(t, x[:, :, i], ref[i], band),
+                        "final": np.where(valid.any(axis=1), fin, np.nan)}
+    z1 = x[:, :, :k] - pb.control.xd
+    zn = np.linalg.norm(z1, axis=2)
+    late = t >= 0.3 * pb.horizon
+    ex = np.linalg.norm(x - xh, axis=2)
+    eg = g - gh
+    egn = np.linalg.norm(eg, axis=2)
+    return {
+        "states": states,
+        "tracking_error": {"rms": rms(zn, axis=1), "peak": _nanmax(zn, axis=1),
+                           "rms_per_axis": rms(z1, axis=1)},
+        "state_estimation_error": {"rms": rms(ex, axis=1), "rms_last70": rms(ex[:, late], axis=1)},
+        "fault_estimation_error": {
+            "rms": rms(egn, axis=1), "rms_last70": rms(egn[:, late], axis=1),
+            "rms_per_channel": rms(eg, axis=1), "rms_last70_per_channel": rms(eg[:, late], axis=1),
+            "fault_rms_per_channel": rms(g, axis=1),
+            "fault_rms_last70_per_channel": rms(g[:, late], axis=1),
+        },
+        "control": {"rms": rms(u, axis=1), "peak": _nanmax(np.abs(u), axis=1)},
+    }
+
+
+def _pick(d, q):
+    return {k: _pick(v, q) if isinstance(v, dict) else v[q] for k, v in d.items()}
+
+
+def run_metrics(res, q: int = 0, batch: dict | None = None) -> dict:
+    """The ``metrics.json`` dictionary of run ``q`` of a :class:`~mjftc.sim.result.SimResult`.
+
+    ``batch`` (from :func:`batch_metrics`) avoids recomputing when called for many runs.
+    """
     pb = res.problem
     sysm = pb.system
     sc = pb.scenario
-    t = res.t
-    x, xh, g, gh, u = res.x[q], res.xhat[q], res.g[q], res.ghat[q], res.u[q]
-    k = pb.second_order.k
-    ref = np.concatenate([pb.control.xd, np.zeros(sysm.n - k)])
-    band = sc.simulation.settle_band
-    states = {}
+    b = _pick(batch if batch is not None else batch_metrics(res), q)
     for i, name in enumerate(sysm.state_names):
-        valid = np.flatnonzero(np.isfinite(x[:, i]))
-        states[name] = {
-            "settling_time": settling_time(t, x[:, i], ref[i], band),
-            "final": float(x[valid[-1], i]) if valid.size else None,
-            "unit": sysm.state_units[i],
-        }
-    z1 = x[:, :k] - pb.control.xd
-    zn = np.linalg.norm(z1, axis=1)
-    late = t >= 0.3 * pb.horizon
-    ex = np.linalg.norm(x - xh, axis=1)
-    eg = g - gh
-    egn = np.linalg.norm(eg, axis=1)
+        b["states"][name]["unit"] = sysm.state_units[i]
+    k = pb.second_order.k
+    b["tracking_error"]["rms_per_axis"] = dict(zip(
+        sysm.state_names[:k], np.asarray(b["tracking_error"]["rms_per_axis"]).tolist(),
+        strict=True))
     path = res.paths[q]
     occ = path.occupation(sysm.n_modes)
     out = {
@@ -132,20 +193,8 @@ def run_metrics(res, q: int = 0) -> dict:
         "control_rate": sc.simulation.control_rate,
         "diverged": bool(res.diverged[q]),
         "divergence": res.divergence_message(q) if res.diverged[q] else None,
-        "settle_band": band,
-        "states": states,
-        "tracking_error": {
-            "rms": rms(zn), "peak": float(np.nanmax(zn)),
-            "rms_per_axis": dict(zip(sysm.state_names[:k], rms(z1).tolist(), strict=True)),
-        },
-        "state_estimation_error": {"rms": rms(ex), "rms_last70": rms(ex[late])},
-        "fault_estimation_error": {
-            "rms": rms(egn), "rms_last70": rms(egn[late]),
-            "rms_per_channel": rms(eg).tolist(), "rms_last70_per_channel": rms(eg[late]).tolist(),
-            "fault_rms_per_channel": rms(g).tolist(),
-            "fault_rms_last70_per_channel": rms(g[late]).tolist(),
-        },
-        "control": {"rms": rms(u).tolist(), "peak": np.nanmax(np.abs(u), axis=0).tolist()},
+        "settle_band": sc.simulation.settle_band,
+        **b,
         "modes": {
             "switches": path.n_switches,
             "time_in_mode": {str(i + 1): float(occ[i]) for i in range(sysm.n_modes)},

@@ -68,24 +68,40 @@ def _problem(toml_text: str, base_dir: str | None, h: str):
     return pb
 
 
+def _flat_batch(d: dict, names: tuple[str, ...], prefix: str = "") -> dict[str, np.ndarray]:
+    """Arrays over runs of :func:`mjftc.metrics.batch_metrics`, keyed as
+    :func:`storage.flatten_metrics` keys the per-run dictionary (lists 1-based, per-axis
+    dictionaries by state name)."""
+    out: dict[str, np.ndarray] = {}
+    for k, v in d.items():
+        key = f"{prefix}{k}"
+        if isinstance(v, dict):
+            out.update(_flat_batch(v, names, key + "."))
+        elif v.ndim == 1:
+            out[key] = v
+        else:
+            labels = names if k == "rms_per_axis" else [str(j + 1) for j in range(v.shape[1])]
+            for j in range(v.shape[1]):
+                out[f"{key}.{labels[j]}"] = v[:, j]
+    return out
+
+
 def chunk_arrays(res, metric_names) -> dict[str, np.ndarray]:
     """The stored arrays of the runs of one :class:`~mjftc.sim.result.SimResult`."""
-    from ..metrics import run_metrics
+    from ..metrics import batch_metrics
 
     R = res.n_runs
     pb = res.problem
     k = pb.second_order.k
     N = pb.system.n_modes
+    flat = _flat_batch(batch_metrics(res), pb.system.state_names)
     met = np.full((len(metric_names), R), np.nan)
-    idx = {name: j for j, name in enumerate(metric_names)}
+    for j, name in enumerate(metric_names):
+        if name in flat:
+            met[j] = flat[name]
     tim = np.empty((R, N))
     sw = np.empty(R, np.int64)
     for q in range(R):
-        flat = st.flatten_metrics(run_metrics(res, q))
-        for name, v in flat.items():
-            j = idx.get(name)
-            if j is not None:
-                met[j, q] = v
         tim[q] = res.paths[q].occupation(N)
         sw[q] = res.paths[q].n_switches
     ex = np.linalg.norm(res.x - res.xhat, axis=2)
