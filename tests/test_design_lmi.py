@@ -147,4 +147,6 @@ def test_design_cached(tmp_path, monkeypatch, paper):
     files[0].write_text("{not json")
     g3 = design_cached(sc, system)  # corrupt cache -> redesign and rewrite
     assert certify(system, g3, Ts=1e-3).certified
-    assert files[0].read_text().startswith("{\n")
+    import json
+
+    assert json.loads(files[0].read_text())["format"] == "mjftc-gains/1"  # rewritten, valid

@@ -6,7 +6,6 @@ verify: 0 certified, 1 not certified, 2 bad input. Bad input is one line on stde
 
 from __future__ import annotations
 
-import functools
 import json
 from pathlib import Path
 from typing import Annotated
@@ -14,21 +13,9 @@ from typing import Annotated
 import numpy as np
 import typer
 
-from .errors import MjftcError, UsageError
+from .errors import UsageError
 
 __all__ = ["register", "design_command", "verify_command", "plot_second_moment"]
-
-
-def _guarded(fn):
-    @functools.wraps(fn)
-    def wrapper(*a, **kw):
-        try:
-            return fn(*a, **kw)
-        except MjftcError as exc:
-            typer.echo(f"error: {exc}", err=True)
-            raise typer.Exit(exc.exit_code) from None
-
-    return wrapper
 
 
 def _load(scenario: str):
@@ -146,5 +133,7 @@ def verify_command(
 
 def register(app: typer.Typer) -> None:
     """Add ``design`` and ``verify`` to the main app."""
-    app.command("design")(_guarded(design_command))
-    app.command("verify")(_guarded(verify_command))
+    from .cli import guarded
+
+    app.command("design")(guarded(design_command))
+    app.command("verify")(guarded(verify_command))

@@ -60,21 +60,17 @@ The decay option adds 2 alpha Q_i to Phi_11 (LV <= -2 alpha e^T Q e).
 
 from __future__ import annotations
 
-import hashlib
-import json
-import os
 import time
 import warnings
 from dataclasses import dataclass
-from pathlib import Path
 
 import numpy as np
 
-from ..errors import DesignInfeasible, GainsError, UsageError
+from ..errors import DesignInfeasible, UsageError
 from ..estimation.gains import ObserverGains
 
 __all__ = ["Nonlinearity", "SOLVERS", "check_preconditions", "design_lmi", "design_cached",
-           "cache_dir", "theorem1_phi"]
+           "theorem1_phi"]
 
 #: accepted solver names -> (cvxpy name, how to install)
 SOLVERS = {
@@ -402,45 +398,22 @@ def _snapshot(Q, Y, T, O, k, mm, Phis):
             [float(np.max(np.linalg.eigvalsh(p.value))) for p in Phis])
 
 
-def cache_dir() -> Path:
-    """``$MJFTC_CACHE`` or ``~/.cache/mjftc/gains``."""
-    env = os.environ.get("MJFTC_CACHE")
-    return Path(env) if env else Path.home() / ".cache" / "mjftc" / "gains"
-
-
-def _cache_key(scenario) -> str:
-    from ..config import scenario_dict
-
-    d = scenario_dict(scenario)
-    blob = json.dumps({"v": CACHE_VERSION, "plant": d.get("plant"), "markov": d.get("markov"),
-                       "observer": d.get("observer"), "Ts": 1.0 / scenario.simulation.control_rate},
-                      sort_keys=True, separators=(",", ":"))
-    return hashlib.sha256(blob.encode()).hexdigest()[:32]
-
-
 def design_cached(scenario, system) -> ObserverGains:
     """:func:`design_lmi` with the scenario's observer settings, cached on disk.
 
     The key hashes the scenario's plant, markov and observer sections (and Ts); a cached
     file is loaded and re-certified before use, and redesigned if it fails.
     """
-    from ..estimation.gains import load_gains, save_gains
+    from .cache import cache_get, cache_put, design_key
     from .certify import certify
 
     ob = scenario.observer
     Ts = 1.0 / scenario.simulation.control_rate
-    path = cache_dir() / f"{_cache_key(scenario)}.json"
-    if path.exists():
-        try:
-            g = load_gains(path, system)
-            if certify(system, g, Ts=Ts).certified:
-                return g
-        except GainsError:
-            pass
+    key = design_key(scenario, "lmi", {"v": CACHE_VERSION})
+    g = cache_get(key, system)
+    if g is not None and certify(system, g, Ts=Ts).certified:
+        return g
     g = design_lmi(system, zeta=ob.zeta, Lambda_scale=ob.lmi_lambda, margin=ob.lmi_margin,
                    decay=ob.lmi_decay, max_decay=ob.lmi_max_decay and not ob.lmi_decay, Ts=Ts)
-    try:
-        save_gains(g, path)
-    except OSError:
-        pass  # an unwritable cache only costs a redesign next time
+    cache_put(key, g)
     return g
