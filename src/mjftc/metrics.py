@@ -42,9 +42,12 @@ def rms(y, axis=0):
     import warnings
 
     y = np.asarray(y, float)
+    y2 = y * y
+    if not np.isnan(y2).any():  # the common case: no diverged run, plain (faster) mean
+        return np.sqrt(np.mean(y2, axis=axis))
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", RuntimeWarning)  # all-NaN window -> NaN, reported as null
-        return np.sqrt(np.nanmean(y**2, axis=axis))
+        return np.sqrt(np.nanmean(y2, axis=axis))
 
 
 def overshoot(y, ref=0.0, y0=None):
@@ -120,6 +123,8 @@ def settling_times(t, y, ref, band) -> np.ndarray:
 def _nanmax(a, axis):
     import warnings
 
+    if not np.isnan(a).any():
+        return np.max(a, axis=axis)
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", RuntimeWarning)
         return np.nanmax(a, axis=axis)
