@@ -118,7 +118,10 @@ class Observer(_Strict):
 
     ``design``: ``"poles"`` (extended-state pole placement, see
     :mod:`mjftc.design.poles`), ``"lmi"`` (Theorem 1) or ``"file"`` (``gains_file``).
-    ``law = "conventional"`` forces zeta = 0 (the paper's ref. [42]).
+    ``law = "conventional"`` runs the conventional adaptive law of the paper's ref. [42] the
+    way the paper compares it: the gains designed for this ``zeta`` (same L_i, T_i, Lambda)
+    with zeta set to 0. For a conventional observer designed as such, use ``law = "fafe"``
+    with ``zeta = 0``.
     """
 
     law: Literal["fafe", "conventional"] = "fafe"
