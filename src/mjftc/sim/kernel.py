@@ -49,7 +49,7 @@ _ROUND = 6755399441055744.0  # 1.5 * 2^52: x + _ROUND rounds x to an integer in 
 _TINY = 1e-300
 
 
-@numba.njit(**_opts)
+@numba.njit(inline="always", **_opts)
 def _vlog(x, out, nl, mf, mi):
     """out[q] = log(x[q]) for normal x[q] > 0, vectorisable (mf/mi: float/int64 views)."""
     for q in range(nl):
@@ -81,7 +81,7 @@ def _vlog(x, out, nl, mf, mi):
         out[q] = e * _LN2_HI + (2.0 * s * p + e * _LN2_LO)
 
 
-@numba.njit(**_opts)
+@numba.njit(inline="always", **_opts)
 def _vexp(x, out, nl, mf, mi):
     """out[q] = exp(x[q]) for x in [-708, 709] (clamped), vectorisable."""
     for q in range(nl):
@@ -109,6 +109,17 @@ def _vexp(x, out, nl, mf, mi):
         mi[q] = (mi[q] + 1023) << 52  # 2^k from the integer in the low bits
     for q in range(nl):
         out[q] = out[q] * mf[q]
+
+
+@numba.njit(**_opts)
+def _vpow(X, cf, P, nl, mf, mi, tmp):
+    """P[c, a, q] = X[c, a, q] ** cf[c] for X > 0 (all powers of a control step in one call)."""
+    for c in range(X.shape[0]):
+        for a in range(X.shape[1]):
+            _vlog(X[c, a], tmp, nl, mf, mi)
+            for q in range(nl):
+                tmp[q] = cf[c] * tmp[q]
+            _vexp(tmp, P[c, a], nl, mf, mi)
 
 
 @numba.njit(inline="always", **_opts)
@@ -224,16 +235,14 @@ def run_kernel(
         sf = np.empty((1, max(nsig_f, 1)))
         sf3 = np.empty((3, max(nsig_f, 1)))
         # control work (per lane)
-        z1 = np.empty(nl)
-        z1d = np.empty(nl)
-        z2 = np.empty(nl)
-        la = np.empty(nl)
-        lb = np.empty(nl)
-        lc = np.empty(nl)
-        ea = np.empty(nl)
-        eb = np.empty(nl)
-        ec = np.empty(nl)
         ades = np.empty((kk, nl))
+        PX = np.empty((3, kk, nl))  # |z1|, |z2|, z2^2 + d^2 per axis
+        PP = np.empty((3, kk, nl))  # their powers gamma, p/q, (1 - p/q)/2
+        pcf = np.array([gam, pq, 0.5 * (1.0 - pq)])
+        ptmp = np.empty(nl)
+        z1a = np.empty((kk, nl))
+        z1da = np.empty((kk, nl))
+        z2a = np.empty((kk, nl))
         mf = np.empty(nl)
         mi = mf.view(np.int64)
         # lane-major copies of the mode-dependent matrices (refreshed when a lane switches):
@@ -321,49 +330,46 @@ def run_kernel(
             # ---- 2. control law: desired acceleration per axis, then the input
             for a in range(kk):
                 for q in range(nl):
-                    z1[q] = xh[a, q] - xd[a]
-                    z1d[q] = xh[kk + a, q]  # x2 - xd', xd constant
-                    z2[q] = z1d[q] + chi * z1[q]
+                    z1a[a, q] = xh[a, q] - xd[a]
+                    z1da[a, q] = xh[kk + a, q]  # x2 - xd', xd constant
+                    z2a[a, q] = z1da[a, q] + chi * z1a[a, q]
+            if law == LAW_NFTSM or law == LAW_NTSM:
+                for a in range(kk):
+                    for q in range(nl):
+                        PX[0, a, q] = abs(z1a[a, q]) + _TINY
+                        PX[1, a, q] = abs(z2a[a, q]) + _TINY
+                        PX[2, a, q] = z2a[a, q] * z2a[a, q] + z2floor * z2floor
+                _vpow(PX, pcf, PP, nl, mf, mi, ptmp)
+            for a in range(kk):
                 if law == LAW_PD:
                     for q in range(nl):
-                        ades[a, q] = -kp * z1[q] - kd * z1d[q]
+                        ades[a, q] = -kp * z1a[a, q] - kd * z1da[a, q]
                 elif law == LAW_SMC:
                     for q in range(nl):
-                        s = z1d[q] + c_smc * z1[q]
-                        ades[a, q] = -c_smc * z1d[q] - eps * s - eta * min(1.0, max(-1.0, s / phi))
+                        s = z1da[a, q] + c_smc * z1a[a, q]
+                        ades[a, q] = (-c_smc * z1da[a, q] - eps * s
+                                      - eta * min(1.0, max(-1.0, s / phi)))
                 else:
                     ki = k1inv[a] if law == LAW_NFTSM else 0.0
                     for q in range(nl):
-                        ea[q] = abs(z1[q]) + _TINY
-                        eb[q] = abs(z2[q]) + _TINY
-                        ec[q] = z2[q] * z2[q] + z2floor * z2floor
-                    _vlog(ea, la, nl, mf, mi)
-                    _vlog(eb, lb, nl, mf, mi)
-                    _vlog(ec, lc, nl, mf, mi)
-                    for q in range(nl):
-                        la[q] = gam * la[q]
-                        lb[q] = pq * lb[q]
-                        lc[q] = 0.5 * (1.0 - pq) * lc[q]
-                    _vexp(la, ea, nl, mf, mi)  # |z1|^gamma
-                    _vexp(lb, eb, nl, mf, mi)  # |z2|^(p/q)
-                    _vexp(lc, ec, nl, mf, mi)  # |z2|_d^(1-p/q)
-                    for q in range(nl):
-                        az1 = abs(z1[q])
-                        az2 = abs(z2[q])
-                        p1 = ea[q]
-                        p2 = eb[q]
-                        reg = ec[q]
-                        s = (z1[q] + ki * math.copysign(p1, z1[q])
-                             + k2inv[a] * math.copysign(p2, z2[q]))
+                        zz1 = z1a[a, q]
+                        zz2 = z2a[a, q]
+                        az1 = abs(zz1)
+                        az2 = abs(zz2)
+                        p1 = PP[0, a, q]  # |z1|^gamma
+                        p2 = PP[1, a, q]  # |z2|^(p/q)
+                        reg = PP[2, a, q]  # |z2|_d^(1-p/q)
+                        s = (zz1 + ki * math.copysign(p1, zz1)
+                             + k2inv[a] * math.copysign(p2, zz2))
                         # |z1|^(gamma-1) = |z1|^gamma / |z1|; |z2|^(2-p/q) = z2^2 / |z2|^(p/q)
                         pg1 = p1 / az1 if az1 > 1e-200 else 0.0
                         fast = 1.0 + gam * ki * pg1
                         p22 = (az2 * az2) / p2 if az2 > 1e-200 else 0.0
                         # bounded form of (36)-(37), NOTES.md item 6 (control/laws.py)
-                        core = math.copysign(p22, z2[q]) - chi * z1[q] * reg
+                        core = math.copysign(p22, zz2) - chi * zz1 * reg
                         v = -(k2[a] / pq) * (core * fast + reg * (
                             eps * s + eta * min(1.0, max(-1.0, s / phi))))
-                        ades[a, q] = v - chi * z1d[q]
+                        ades[a, q] = v - chi * z1da[a, q]
                 # a_des - A21 x1 - A22 x2 - F2 ghat
                 for j in range(kk):
                     for q in range(nl):
