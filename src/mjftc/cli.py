@@ -64,6 +64,15 @@ def show(name: Scenario_):
     typer.echo(dump_scenario(load_scenario(name)), nl=False)
 
 
+def compile_notice():
+    """One line on stderr when the simulation kernel must be compiled first."""
+    from .sim.engine import kernel_cached
+
+    if not kernel_cached():
+        typer.echo("note: compiling the simulation kernel (once, about a minute; cached "
+                   "afterwards)", err=True)
+
+
 def _check_out(out: Path):
     from .errors import UsageError
 
@@ -89,6 +98,7 @@ def simulate(
     _check_out(out)
     sc, pb = prepare(scenario, seed=seed, horizon=horizon, observer=_law(observer, "observer"),
                      controller=_law(controller, "controller"))
+    compile_notice()
     res = simulate_problem(pb, seed=sc.simulation.seed)
     m = write_run(res, out)
     if res.diverged[0]:
@@ -126,6 +136,7 @@ def reproduce(
     from .reproduce import reproduce as run
 
     _check_out(out)
+    compile_notice()
     for line in run(out, seed=seed):
         typer.echo(line)
 

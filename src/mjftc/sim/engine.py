@@ -12,7 +12,23 @@ from ..setup import Problem, mode_path_arrays
 from .kernel import run_kernel
 from .result import SimResult
 
-__all__ = ["simulate_problem"]
+__all__ = ["simulate_problem", "kernel_cached"]
+
+
+def kernel_cached() -> bool:
+    """Whether the compiled kernel is already loaded or in numba's on-disk cache.
+
+    When it is not, the next simulation compiles it first (about a minute on this kind of
+    machine, once); the CLI says so before it happens.
+    """
+    from pathlib import Path
+
+    from . import kernel
+
+    if run_kernel.signatures:
+        return True
+    cache = Path(kernel.__file__).parent / "__pycache__"
+    return any(cache.glob("kernel.run_kernel-*.nbi"))
 
 
 def simulate_problem(
