@@ -101,6 +101,8 @@ def simulate_problem(
         pt, pm, poff, np.ascontiguousarray(x0), xh0, gh0,
         Ts, K, S, int(record_every), float(problem.scenario.simulation.divergence_bound),
         o_mode, o_x, o_xh, o_g, o_gh, o_u, status, dstep, dstate,
+        *(np.any(M != 0, axis=0) for M in (sysm.A, sysm.B, sysm.F, sysm.C, Kg, Phi, Gu, Ge,
+                                          so.A21, so.A22, so.F2, so.B2pinv)),
     )
     t = np.arange(nrec) * record_every * Ts
     return SimResult(

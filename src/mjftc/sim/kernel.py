@@ -191,6 +191,9 @@ def run_kernel(
     Ts, nsteps, S, rec_every, bound,
     # outputs, (R, nrec) and (R, nrec, dim)
     o_mode, o_x, o_xhat, o_g, o_ghat, o_u, status, div_step, div_state,
+    # structural nonzeros of each matrix over all modes (an exact zero adds nothing, so
+    # skipping it leaves every sum bit-identical): A, B, F, C, K, Phi, Gu, Ge, A21, A22, F2, B2+
+    nzA, nzB, nzF, nzC, nzK, nzPhi, nzGu, nzGe, nzA21, nzA22, nzF2, nzB2,
 ):
     N = A.shape[0]
     n = A.shape[1]
@@ -310,6 +313,8 @@ def run_kernel(
                     y[a, q] = 0.0
                     ey[a, q] = 0.0
                 for j in range(n):
+                    if not nzC[a, j]:
+                        continue
                     for q in range(nl):
                         cc = Cl[a, j, q]
                         y[a, q] += cc * x[j, q]
@@ -320,6 +325,8 @@ def run_kernel(
                 for q in range(nl):
                     acc[q] = 0.0
                 for j in range(p):
+                    if not nzK[i, j]:
+                        continue
                     for q in range(nl):
                         acc[q] += Kl[i, j, q] * ey[j, q]
                 if k == 0:
@@ -372,16 +379,22 @@ def run_kernel(
                         ades[a, q] = v - chi * z1da[a, q]
                 # a_des - A21 x1 - A22 x2 - F2 ghat
                 for j in range(kk):
+                    if not (nzA21[a, j] or nzA22[a, j]):
+                        continue
                     for q in range(nl):
                         ades[a, q] -= (A21l[a, j, q] * xh[j, q]
                                        + A22l[a, j, q] * xh[kk + j, q])
                 for j in range(r):
+                    if not nzF2[a, j]:
+                        continue
                     for q in range(nl):
                         ades[a, q] -= F2l[a, j, q] * gh[j, q]
             for c in range(m):
                 for q in range(nl):
                     u[c, q] = -fk[c, q]
                 for a in range(kk):
+                    if not nzB2[c, a]:
+                        continue
                     for q in range(nl):
                         u[c, q] += B2l[c, a, q] * ades[a, q]
             # ---- record, straight into the (run, time, component) layout users get
@@ -405,15 +418,23 @@ def run_kernel(
                 for q in range(nl):
                     acc[q] = 0.0
                 for j in range(n):
+                    if not nzPhi[i, j]:
+                        continue
                     for q in range(nl):
                         acc[q] += Phl[i, j, q] * xh[j, q]
                 for j in range(r):
+                    if not nzPhi[i, n + j]:
+                        continue
                     for q in range(nl):
                         acc[q] += Phl[i, n + j, q] * etah[j, q]
                 for j in range(m):
+                    if not nzGu[i, j]:
+                        continue
                     for q in range(nl):
                         acc[q] += Gul[i, j, q] * (u[j, q] + fk[j, q])
                 for j in range(p):
+                    if not nzGe[i, j]:
+                        continue
                     for q in range(nl):
                         acc[q] += Gel[i, j, q] * ey[j, q]
                 for q in range(nl):
@@ -433,9 +454,11 @@ def run_kernel(
                         for i in range(n):
                             v = 0.0
                             for c in range(nsig_f):
-                                v += B[md, i, c] * tab_f[base + j, c]
+                                if nzB[i, c]:
+                                    v += B[md, i, c] * tab_f[base + j, c]
                             for c in range(nsig_g):
-                                v += F[md, i, c] * tab_g[base + j, c]
+                                if nzF[i, c]:
+                                    v += F[md, i, c] * tab_g[base + j, c]
                             wmode[md, j, i] = v
             for q in range(nl):
                 tc[q] = t
@@ -464,6 +487,8 @@ def run_kernel(
                     for q in range(nl):
                         acc[q] = 0.0
                     for j in range(m):
+                        if not nzB[i, j]:
+                            continue
                         for q in range(nl):
                             acc[q] += Bl[i, j, q] * u[j, q]
                     for q in range(nl):
@@ -520,6 +545,8 @@ def run_kernel(
                             for q in range(nl):
                                 acc[q] = frc[sidx, i, q]
                             for j in range(n):
+                                if not nzA[i, j]:
+                                    continue
                                 for q in range(nl):
                                     acc[q] += Al[i, j, q] * xs[j, q]
                             for q in range(nl):
