@@ -12,7 +12,7 @@ import numpy as np
 
 from .config import Scenario
 from .control.laws import ControlParams, control_params
-from .errors import GainsError, ScenarioError
+from .errors import ScenarioError
 from .estimation.gains import ObserverGains, load_gains
 from .model.markov import Generator, ModePath, run_rng
 from .model.plants.quadrotor import STATE_NAMES, STATE_UNITS, QuadrotorParams, attitude_matrices
@@ -206,10 +206,7 @@ def build_problem(sc: Scenario, gains: ObserverGains | None = None) -> Problem:
     if gains is None:
         gains = _gains(sc, system)
     else:
-        try:
-            gains.check_fits(system)
-        except GainsError:
-            raise
+        gains.check_fits(system)
     return Problem(sc, system, signals, gains, ctrl, so, x0, xhat0, ghat0,
                    sc.markov.initial_mode - 1, names,
                    np.array([sc.parameters[k] for k in names], dtype=float))

@@ -73,7 +73,8 @@ class MarkovJumpSystem:
         for name, got, want in checks:
             if tuple(got) != want:
                 need = {"A": "n x n", "B": "n rows", "F": "n rows", "C": "n columns"}[name]
-                raise ScenarioError(f"plant.{name}: shape {M_shape(name, A, B, C, F)} does not "
+                shape = {"A": A, "B": B, "C": C, "F": F}[name].shape[1:]
+                raise ScenarioError(f"plant.{name}: shape {shape} does not "
                                     f"fit n = {n} states; give per-mode {name} with {need}")
         if len(self.state_names) != n:
             raise ScenarioError(f"plant.states: {len(self.state_names)} names for {n} states; "
@@ -137,6 +138,3 @@ class MarkovJumpSystem:
         return SecondOrderForm(k, A[:, k:, :k].copy(), A[:, k:, k:].copy(), B2.copy(),
                                F[:, k:, :].copy(), B2pinv)
 
-
-def M_shape(name, A, B, C, F):
-    return {"A": A, "B": B, "C": C, "F": F}[name].shape[1:]
