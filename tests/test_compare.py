@@ -97,7 +97,8 @@ def test_reproduce_comparisons_writes_figures(tmp_path):
     assert {f"fig{k}" for k in range(5, 11)} <= {n.split("_")[0] for n in names}
     text = (tmp_path / "summary.md").read_text()
     assert "seed 1" in text and "stochastic" in text
-    assert (tmp_path / "comparison.csv").read_text().count("\n") == 11  # header + 10 variants
+    # header + 3 observers x 4 controllers + 2 extra variants
+    assert (tmp_path / "comparison.csv").read_text().count("\n") == 15
 
 
 def _paper_res(sc):
@@ -158,3 +159,15 @@ def test_cli_writes_everything(tmp_path):
     assert (out / "comparison.csv").exists() and (out / "comparison.md").exists()
     assert len(list((out / "figures").glob("*.png"))) == 4
     assert "seed 3" in (out / "comparison.md").read_text()
+
+
+def test_eso_observer_is_designed_for_zeta_zero(paper):
+    """'eso' is the extended-state observer designed on its own (zeta = 0), unlike
+    'conventional' (the FAFE's gains with zeta set to 0)."""
+    from mjftc.compare import run_comparison
+
+    vs = run_comparison(paper, ["fafe", "conventional", "eso"], ["pd"], 1, horizon=0.5)
+    g = {v.observer: v.result.problem.gains for v in vs}
+    assert g["eso"].zeta == 0.0 and g["eso"].design["zeta_designed_for"] == 0.0
+    assert g["conventional"].zeta == 0.0 and g["conventional"].design["zeta_designed_for"] == 1.0
+    assert not np.allclose(g["eso"].L, g["conventional"].L)

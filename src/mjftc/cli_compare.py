@@ -19,7 +19,7 @@ def register(app: typer.Typer) -> None:
         scenario: Scenario_,
         out: Annotated[Path, typer.Option("--out", help="output directory")],
         observers: Annotated[str, typer.Option(
-            help="comma-separated: fafe, conventional")] = "fafe,conventional",
+            help="comma-separated: fafe, conventional, eso")] = "fafe,conventional",
         controllers: Annotated[str, typer.Option(
             help="comma-separated: nftsm, ntsm, smc, pd")] = "nftsm,smc,ntsm,pd",
         seed: Annotated[int | None, typer.Option(help="overrides simulation.seed")] = None,

@@ -71,7 +71,9 @@ __all__ = ["OBSERVERS", "CONTROLLERS", "Variant", "Claim", "fault_onsets",
            "variant_metrics", "comparison_csv", "comparison_md", "evaluate_claims",
            "summary_md", "write_comparison", "reproduce_comparisons"]
 
-OBSERVERS = ("fafe", "conventional")
+#: "eso": the extended-state observer designed on its own for zeta = 0 (observer.law = "fafe",
+#: zeta = 0), next to "conventional" (the FAFE's gains with zeta = 0, the paper's comparison)
+OBSERVERS = ("fafe", "conventional", "eso")
 CONTROLLERS = ("nftsm", "ntsm", "smc", "pd")
 #: s, window after a mode switch in which the estimation transient peak is measured
 SWITCH_WINDOW = 0.1
@@ -262,7 +264,10 @@ def run_comparison(scenario: Scenario | str, observers: Sequence[str] = OBSERVER
     for label, o, c, over in specs:
         sc = base_sc.model_copy(deep=True)
         sc.base_dir = base_sc.base_dir
-        sc.observer.law = o
+        if o == "eso":
+            sc.observer.law, sc.observer.zeta = "fafe", 0.0
+        else:
+            sc.observer.law = o
         sc.controller.law = c
         if over is not None:
             for kk, v in over.items():
@@ -699,6 +704,16 @@ def reproduce_comparisons(tmp: Path, sc: Scenario, res) -> Iterator[str]:
              f"epsilon = {nf.scenario.controller.epsilon:g}: the reaching time constant "
              "1/epsilon = 10 s is as long as the whole horizon.")
 
+    fe, es = nf.result.metrics(), by["eso+nftsm"].result.metrics()
+    note += ("\n\nFinding, what FAFE's accurate estimate costs: the extended-state observer "
+             "designed for zeta = 0 (`eso`) against FAFE (both with NFTSM), over the last 70 %: "
+             f"RMS ||x - xhat|| {es['state_estimation_error']['rms_last70']:.4g} vs "
+             f"{fe['state_estimation_error']['rms_last70']:.4g}, RMS ||g - ghat|| "
+             f"{es['fault_estimation_error']['rms_last70']:.4g} vs "
+             f"{fe['fault_estimation_error']['rms_last70']:.4g} N m, max |z1_a| "
+             f"{_s(by['eso+nftsm'].metrics['z1_late_max'], 'rad')} vs "
+             f"{_s(d['z1_late_max'], 'rad')}. FAFE (zeta = 1) estimates g better but moves "
+             "the lag into the rate estimates; the closed loop uses both (docs/DECISIONS.md).")
     atomic_write_text(tmp / "summary.md", summary_md(claims, seed, extra=note))
     for c in claims:
         yield f"claim: {c.verdict}: {c.quote[:60]}..."
