@@ -31,7 +31,6 @@ from __future__ import annotations
 import json
 import math
 import os
-import time
 from collections.abc import Callable
 from pathlib import Path
 
@@ -674,6 +673,3 @@ def write_figures(out: Path, summary: dict) -> list[Path]:
     save(fig, "mode_occupancy.png")
     return paths
 
-
-def _now() -> float:  # pragma: no cover - for progress displays
-    return time.monotonic()

@@ -45,7 +45,7 @@ class Program:
 
     code: list[int] = field(default_factory=list)
     consts: list[float] = field(default_factory=list)
-    depth: int = 0
+    depth: int = 0  #: set by compile_signals from the code (_max_depth)
 
     def emit(self, op: int, arg: int = 0) -> None:
         self.code += [op, arg]
@@ -55,19 +55,13 @@ class _Compiler(ast.NodeVisitor):
     def __init__(self, where: str, text: str, signals: dict, params: list[str], prog: Program):
         self.where, self.text, self.signals = where, text, signals
         self.params, self.p = params, prog
-        self.depth = 0
 
     def fail(self, what: str) -> ScenarioError:
         return ScenarioError(f"{self.where}: {what} in expression {self.text!r}")
 
-    def push(self, n=1):
-        self.depth += n
-        self.p.depth = max(self.p.depth, self.depth)
-
     def const(self, v: float):
         self.p.consts.append(float(v))
         self.p.emit(OP_CONST, len(self.p.consts) - 1)
-        self.push()
 
     def visit_Expression(self, node):
         self.visit(node.body)
@@ -81,12 +75,10 @@ class _Compiler(ast.NodeVisitor):
         n = node.id
         if n == "t":
             self.p.emit(OP_TIME)
-            self.push()
         elif n in CONSTANTS:
             self.const(CONSTANTS[n])
         elif n in self.params:
             self.p.emit(OP_PARAM, self.params.index(n))
-            self.push()
         elif n in self.signals:
             sub = self.signals[n]  # inline an earlier named signal
             off = len(self.p.consts)
@@ -94,8 +86,6 @@ class _Compiler(ast.NodeVisitor):
             for k in range(0, len(sub.code), 2):
                 op, arg = sub.code[k], sub.code[k + 1]
                 self.p.emit(op, arg + off if op == OP_CONST else arg)
-            self.p.depth = max(self.p.depth, self.depth + sub.depth)
-            self.push()
         else:
             known = ["t", *CONSTANTS, *self.params, *self.signals]
             near = difflib.get_close_matches(n, known, n=1)
@@ -111,7 +101,6 @@ class _Compiler(ast.NodeVisitor):
         self.visit(node.left)
         self.visit(node.right)
         self.p.emit(op)
-        self.depth -= 1
 
     def visit_UnaryOp(self, node):
         if isinstance(node.op, ast.USub):
@@ -133,7 +122,6 @@ class _Compiler(ast.NodeVisitor):
             self.visit(node.args[0])
             self.visit(node.args[1])
             self.p.emit(OP_FUNC2, FUNCTIONS2[name])
-            self.depth -= 1
         else:
             allowed = ", ".join([*FUNCTIONS, *(f"{k}(a, b)" for k in FUNCTIONS2)])
             raise self.fail(f"function {name!r} with {len(node.args)} argument(s) is not "
@@ -200,7 +188,6 @@ def compile_piecewise(pieces, where, signals, params) -> Program:
         prog.emit(OP_SELECT)
 
     emit(0)
-    prog.depth = max(prog.depth, 3 * len(pieces)) + 4
     return prog
 
 
@@ -245,7 +232,7 @@ class SignalSet:
 
 
 def _max_depth(code: list[int]) -> int:
-    """Largest stack depth a program reaches (its true need, whatever the compiler guessed)."""
+    """Largest stack depth a program reaches (checked against ``STACK`` before it runs)."""
     d = m = 0
     for k in range(0, len(code), 2):
         op = code[k]
