@@ -54,7 +54,8 @@ def register(app: typer.Typer) -> None:
         out: Annotated[Path, typer.Option("--out", help="campaign directory")],
         seed: Annotated[int | None, typer.Option(help="overrides simulation.seed")] = None,
         chunk: Annotated[int, typer.Option(help="runs per chunk (commit unit)")] = 256,
-        workers: Annotated[int, typer.Option(help="local worker processes")] = 1,
+        workers: Annotated[int, typer.Option(
+            help="local workers: 1 runs in this process, W > 1 in W processes")] = 1,
         scheduler: Annotated[str | None, typer.Option(
             help="Dask scheduler address, e.g. tcp://127.0.0.1:8786")] = None,
         resume: Annotated[bool, typer.Option("--resume", help="complete missing chunks of an "

@@ -17,7 +17,7 @@ from collections.abc import Callable, Iterable
 
 from ..errors import UsageError
 
-__all__ = ["LocalExecutor", "DaskExecutor", "make_executor", "available_cores",
+__all__ = ["InProcessExecutor", "LocalExecutor", "DaskExecutor", "make_executor", "available_cores",
            "parse_scheduler_address"]
 
 #: a Dask scheduler that does not answer within this time is reported unreachable (s)
@@ -38,6 +38,35 @@ def _init_worker(threads: int) -> None:
     import numba
 
     numba.set_num_threads(max(1, min(threads, numba.config.NUMBA_NUM_THREADS)))
+
+
+class InProcessExecutor:
+    """One worker in the calling process: chunks run in a background thread (the compiled
+    kernel releases the GIL and uses every core), one chunk ahead of the caller, so writing
+    chunk c overlaps computing chunk c + 1. No process start-up, kernel-cache load or
+    pickling: for a single machine this is the fast path (``--workers 1``, the default)."""
+
+    def __init__(self):
+        from concurrent.futures import ThreadPoolExecutor
+
+        self.pool = ThreadPoolExecutor(1, thread_name_prefix="mjftc-chunk")
+        self.description = f"in-process worker x {available_cores()} thread(s)"
+
+    def imap_unordered(self, fn: Callable, tasks: Iterable[tuple], key: Callable):
+        tasks = iter(tasks)
+        ahead = []
+        for args in tasks:
+            ahead.append((self.pool.submit(fn, *args), key(args)))
+            if len(ahead) > 1:
+                f, k = ahead.pop(0)
+                yield k, f.result()
+        for f, k in ahead:
+            yield k, f.result()
+
+    def close(self, cancel: bool = False) -> None:
+        # a running chunk cannot be interrupted inside the kernel; it finishes (a fraction
+        # of a second) and is discarded, queued ones are cancelled
+        self.pool.shutdown(wait=not cancel, cancel_futures=cancel)
 
 
 class LocalExecutor:
@@ -152,4 +181,6 @@ class DaskExecutor:
 def make_executor(workers: int, scheduler: str | None):
     if scheduler:
         return DaskExecutor(scheduler)
+    if workers == 1:
+        return InProcessExecutor()
     return LocalExecutor(workers)

@@ -31,6 +31,7 @@ from __future__ import annotations
 import json
 import math
 import os
+import warnings
 from collections.abc import Callable
 from pathlib import Path
 
@@ -48,7 +49,6 @@ __all__ = ["run_campaign", "compute_chunk", "summarize", "write_figures", "DEFAU
 DEFAULT_CHUNK = 256
 DEFAULT_RECORD_STEP = 0.01  # s
 Z95 = 1.959963984540054
-REDUCE_BLOCK = 1024  # runs per block of the streamed reductions
 
 # ------------------------------------------------------------------------------ workers
 _PROBLEMS: dict = {}
@@ -107,7 +107,7 @@ def chunk_arrays(res, metric_names) -> dict[str, np.ndarray]:
     eg = np.linalg.norm(res.g - res.ghat, axis=2)
     e2 = ex**2 + eg**2
     ise = np.trapezoid(e2, res.t, axis=1) if res.t.size > 1 else np.zeros(R)
-    out = {name: met[j] for j, name in enumerate(metric_names)}
+    out = {"metrics": np.ascontiguousarray(met.T)}
     out.update({
         "ise_e": ise, "diverged": res.diverged.astype(bool), "switches": sw,
         "time_in_mode": tim, "state_error_norm": ex, "fault_error_norm": eg,
@@ -317,6 +317,22 @@ def describe(v: np.ndarray) -> dict:
             "ci95": [mean - half, mean + half]}
 
 
+def _percentile_bands(a: np.ndarray) -> np.ndarray:
+    """(times, 3): the 5/50/95 % percentiles over runs (axis 0) of the finite values.
+
+    One vectorised partition when there is no NaN (the usual case); numpy's per-column
+    nanpercentile otherwise (a diverged run is NaN after its divergence). Both use linear
+    interpolation, so they agree wherever both apply.
+    """
+    if a.shape[0] == 0:
+        return np.full((a.shape[1], 3), np.nan)
+    if np.isfinite(a).all():
+        return np.percentile(a, [5, 50, 95], axis=0).T
+    with np.errstate(invalid="ignore"), warnings.catch_warnings():
+        warnings.simplefilter("ignore", RuntimeWarning)  # all-NaN columns
+        return np.nanpercentile(a, [5, 50, 95], axis=0).T
+
+
 def _p0(pb) -> np.ndarray:
     rz = pb.scenario.randomize
     gen = pb.system.generator
@@ -424,37 +440,57 @@ def summarize(out: Path, problem=None) -> dict:
     }
     div = np.asarray(grp["diverged"][...])[sel]
     summary["diverged"] = {"count": int(div.sum()), "fraction": float(div.mean()) if n else None}
-    summary["metrics"] = {name: describe(np.asarray(grp[name][...])[sel])
-                          for name in lay.metric_names}
+    mets = np.asarray(grp["metrics"][...])[sel]
+    summary["metrics"] = {name: describe(mets[:, j]) for j, name in enumerate(lay.metric_names)}
+    del mets
     summary["switches"] = describe(np.asarray(grp["switches"][...])[sel].astype(float))
     ise = np.asarray(grp["ise_e"][...])[sel]
     summary["ise_e"] = {**describe(ise), "units": "s",
                         "definition": "int_0^T ||e||^2 dt, trapezoid rule on the record"}
 
-    # E||e(t)||^2 over time, streamed chunk by chunk in run order
+    # Everything over time in one pass over the record, one time chunk of the store (all
+    # runs) in memory at a time: the store's time chunk is what fits in storage.BLOCK_MEMORY
+    # (the whole record up to about 10^4 runs). Sums run over the runs in run order, so
+    # every bit of the result is independent of --chunk.
+    idx = np.flatnonzero(sel)
+    tb = lay.time_chunk
     s1 = np.zeros(T)
     s2 = np.zeros(T)
     cnt = np.zeros(T)
     occ_t = np.zeros((T, lay.n_modes))
     nocc = np.zeros(T)
-    # fixed blocks of runs, independent of the store's chunking: the floating-point
-    # summation order (hence every bit of the result) does not depend on --chunk
-    for lo in range(0, lay.n_runs, REDUCE_BLOCK):
-        hi = min(lay.n_runs, lo + REDUCE_BLOCK)
-        m_ = sel[lo:hi, None]
-        ex = np.asarray(grp["state_error_norm"][lo:hi])
-        eg = np.asarray(grp["fault_error_norm"][lo:hi])
+    bands = {f"attitude.{a}": np.full((T, 3), np.nan) for a in lay.axes}
+    bands["error_norm"] = np.full((T, 3), np.nan)
+
+    def rows(a):  # the committed runs (no copy when all are)
+        return a if n == lay.n_runs else a[idx]
+
+    for t0 in range(0, T, tb) if n else ():
+        t1 = min(T, t0 + tb)
+        ex = rows(np.asarray(grp["state_error_norm"][:, t0:t1]))
+        eg = rows(np.asarray(grp["fault_error_norm"][:, t0:t1]))
         e2 = ex * ex + eg * eg
-        ok = np.isfinite(e2) & m_
-        e2 = np.where(ok, e2, 0.0)
-        for j in range(hi - lo):  # sequential in run order
-            s1 += e2[j]
-            s2 += e2[j] * e2[j]
-        cnt += ok.sum(axis=0)
-        md = np.where(m_, np.asarray(grp["mode_t"][lo:hi]), -1)
+        del ex, eg
+        ok = np.isfinite(e2)
+        cnt[t0:t1] = ok.sum(axis=0)
+        ez = np.where(ok, e2, 0.0)
+        a1, a2 = s1[t0:t1], s2[t0:t1]
+        for j in range(ez.shape[0]):  # sequential in run order
+            a1 += ez[j]
+            a2 += ez[j] * ez[j]
+        del ez, ok
+        with np.errstate(invalid="ignore"):
+            bands["error_norm"][t0:t1] = _percentile_bands(np.sqrt(e2))
+        del e2
+        md = rows(np.asarray(grp["mode_t"][:, t0:t1]))
         for i in range(lay.n_modes):
-            occ_t[:, i] += (md == i).sum(axis=0)
-        nocc += (md >= 0).sum(axis=0)
+            occ_t[t0:t1, i] = (md == i).sum(axis=0)
+        nocc[t0:t1] = (md >= 0).sum(axis=0)
+        del md
+        att = rows(np.asarray(grp["attitude"][:, t0:t1, :]))
+        for j, a in enumerate(lay.axes):
+            bands[f"attitude.{a}"][t0:t1] = _percentile_bands(att[:, :, j])
+        del att
     with np.errstate(invalid="ignore", divide="ignore"):
         mean = s1 / cnt
         var = (s2 - cnt * mean**2) / (cnt - 1)
@@ -467,28 +503,6 @@ def summarize(out: Path, problem=None) -> dict:
         "n": cnt.astype(int).tolist(),
         "definition": "pointwise mean of ||e(t)||^2 over runs, normal-approximation 95 % CI",
     }
-
-    # percentile bands over time, one time block in memory at a time
-    tb = st.TIME_CHUNK
-    k = len(lay.axes)
-    bands = {f"attitude.{a}": np.full((T, 3), np.nan) for a in lay.axes}
-    bands["error_norm"] = np.full((T, 3), np.nan)
-    idx = np.flatnonzero(sel)
-    if n:
-        for t0 in range(0, T, tb):
-            t1 = min(T, t0 + tb)
-            att = np.asarray(grp["attitude"][:, t0:t1, :])[idx]
-            with np.errstate(invalid="ignore"):
-                for j, a in enumerate(lay.axes[:k]):
-                    bands[f"attitude.{a}"][t0:t1] = np.nanpercentile(att[:, :, j], [5, 50, 95],
-                                                                     axis=0).T
-                del att
-                ex = np.asarray(grp["state_error_norm"][:, t0:t1])[idx]
-                eg = np.asarray(grp["fault_error_norm"][:, t0:t1])[idx]
-                en = np.sqrt(ex * ex + eg * eg)
-                del ex, eg
-                bands["error_norm"][t0:t1] = np.nanpercentile(en, [5, 50, 95], axis=0).T
-                del en
     summary["bands"] = {"percentiles": [5, 50, 95], "units": {"attitude": "rad"},
                         **{k_: v.tolist() for k_, v in bands.items()}}
 

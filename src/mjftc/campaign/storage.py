@@ -2,8 +2,9 @@
 
 Layout (readable with one ``xarray.open_zarr(DIR / "campaign.zarr")``):
 
-- per run (dim ``run``): every numeric leaf of :func:`mjftc.metrics.run_metrics` as a
-  variable named by its path (``tracking_error.rms``, ``states.phi.settling_time``,
+- per run (dim ``run``): ``metrics`` (run, metric), every numeric leaf of
+  :func:`mjftc.metrics.run_metrics`, the coordinate ``metric`` naming each by its path
+  (``ds.metrics.sel(metric="tracking_error.rms")``, ``states.phi.settling_time``,
   ``fault_estimation_error.rms_per_channel.1``, ...; ``None`` -> NaN), ``diverged``,
   ``switches``, ``time_in_mode`` (run, mode) in s, ``ise_e`` = int_0^T ||e||^2 dt;
 - decimated trajectories (dims ``run, time[, axis]``): ``state_error_norm`` ||x - xhat||,
@@ -11,9 +12,14 @@ Layout (readable with one ``xarray.open_zarr(DIR / "campaign.zarr")``):
   divergence);
 - attributes: scenario hash, seed, the resolved scenario TOML, horizon, record step, ...
 
-Commit protocol. The zarr chunk of every array along ``run`` is exactly one campaign chunk,
-so chunk c owns a disjoint set of chunk files; zarr's LocalStore writes each file atomically
-(temporary name + rename). A campaign chunk is committed when its id is added to
+Chunk files. The zarr chunk of every array is one campaign chunk along ``run``; along
+``time``, as many record times as the summary can hold for all runs at once
+(:attr:`CampaignLayout.time_chunk`: the whole record up to about 10^4 runs), so a campaign
+chunk writes a few files per variable, and the summary reads few, large files (one array
+of all metrics rather than one per metric: 80 small writes per chunk cost 0.24 s, measured).
+
+Commit protocol. Chunk c owns a disjoint set of chunk files; zarr's LocalStore writes each
+file atomically (temporary name + rename). A campaign chunk is committed when its id is added to
 ``DIR/ledger.json``, which is rewritten atomically after all its files are on disk. A chunk
 that is not in the ledger (killed half-way) is recomputed and rewritten whole by ``--resume``,
 so a run is never lost nor counted twice. Readers should take only committed chunks
@@ -36,12 +42,13 @@ from ..errors import UsageError
 from ..io import atomic_write_text
 
 __all__ = ["CampaignLayout", "Ledger", "create_store", "open_ledger", "write_chunk",
-           "STORE_NAME", "LEDGER_NAME", "flatten_metrics", "TIME_CHUNK"]
+           "STORE_NAME", "LEDGER_NAME", "flatten_metrics"]
 
 STORE_NAME = "campaign.zarr"
 LEDGER_NAME = "ledger.json"
-TIME_CHUNK = 64
-FORMAT = "mjftc-campaign/1"
+FORMAT = "mjftc-campaign/2"
+#: bytes of record (all runs, one block of times) the summary holds at once
+BLOCK_MEMORY = 448 * 2**20
 
 # run_metrics leaves that are not per-run quantities or are stored in their own variables
 _SKIP = {"scenario", "seed", "run", "horizon", "control_rate", "settle_band", "diverged",
@@ -79,6 +86,13 @@ class CampaignLayout:
     axes: tuple[str, ...]  # names of the x1 components
     n_modes: int
     metric_names: tuple[str, ...]
+
+    @property
+    def time_chunk(self) -> int:
+        """Times per chunk file of the trajectories: as many as fit in BLOCK_MEMORY for all
+        runs (the summary reads one time chunk of every run at a time)."""
+        per_time = max(self.n_runs, 1) * (len(self.axes) + 4) * 8
+        return max(1, min(self.n_time, BLOCK_MEMORY // per_time))
 
     @property
     def n_chunks(self) -> int:
@@ -147,8 +161,9 @@ def open_ledger(out: Path) -> Ledger:
 def _variables(lay: CampaignLayout):
     """name -> (dims, shape, chunks, dtype, fill) of every array of the store."""
     N, K, T, k, M = lay.n_runs, lay.chunk, lay.n_time, len(lay.axes), lay.n_modes
-    tc = min(T, TIME_CHUNK)
-    v = {name: (("run",), (N,), (K,), "float64", math.nan) for name in lay.metric_names}
+    tc = lay.time_chunk
+    v = {"metrics": (("run", "metric"), (N, len(lay.metric_names)),
+                     (K, max(1, len(lay.metric_names))), "float64", math.nan)}
     v["ise_e"] = (("run",), (N,), (K,), "float64", math.nan)
     v["diverged"] = (("run",), (N,), (K,), "bool", False)
     v["switches"] = (("run",), (N,), (K,), "int64", -1)
@@ -161,6 +176,8 @@ def _variables(lay: CampaignLayout):
 
 
 _DOC = {
+    "metrics": ("", "per-run metrics of mjftc.metrics.run_metrics, named by coordinate "
+                    "'metric' (units as in metrics.json)"),
     "ise_e": ("s", "int_0^T ||e||^2 dt, e = [x - xhat; g - ghat], trapezoid on the record"),
     "diverged": ("", "run left simulation.divergence_bound or became non-finite"),
     "switches": ("", "number of mode switches of the run's path"),
@@ -189,14 +206,15 @@ def create_store(out: Path, lay: CampaignLayout, attrs: dict, scenario_hash: str
         for name, (dims, shape, chunks, dtype, fill) in _variables(lay).items():
             a = g.create_array(name, shape=shape, chunks=chunks, dtype=dtype, fill_value=fill,
                                dimension_names=dims)
-            unit, desc = _DOC.get(name, ("", "metric of mjftc.metrics.run_metrics"))
+            unit, desc = _DOC[name]
             a.attrs.update({"units": unit, "description": desc})
         for name, vals, unit in (("run", np.arange(lay.n_runs), ""),
                                  ("time", np.arange(lay.n_time) * lay.record_step, "s"),
                                  ("mode", np.arange(1, lay.n_modes + 1), ""),
-                                 ("axis", np.array(lay.axes, dtype=str), "")):
+                                 ("axis", np.array(lay.axes, dtype=str), ""),
+                                 ("metric", np.array(lay.metric_names, dtype=str), "")):
             a = g.create_array(name, shape=vals.shape, chunks=vals.shape if vals.size else (1,),
-                               dtype=vals.dtype if name != "axis" else str,
+                               dtype=vals.dtype if name not in ("axis", "metric") else str,
                                dimension_names=(name,))
             a[...] = vals
             a.attrs["units"] = unit

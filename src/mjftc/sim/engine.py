@@ -14,6 +14,38 @@ from .result import SimResult
 
 __all__ = ["simulate_problem", "kernel_cached"]
 
+_MEMO: dict = {}
+_MEMO_SIZE = 16
+
+
+def _memo(tag: str, parts: tuple, fn):
+    """fn() cached by the *content* of ``parts`` (arrays and scalars): repeated simulations of
+    one problem (benchmarks, comparisons, campaign chunks) skip the observer's matrix
+    exponentials and the signal table (10 ms of a 40 ms single run, measured), and a
+    changed input can never hit a stale entry."""
+    import hashlib
+
+    h = hashlib.blake2b(tag.encode(), digest_size=16)
+    for x in parts:
+        a = np.asarray(x)
+        h.update(str((a.dtype.str, a.shape)).encode())
+        h.update(np.ascontiguousarray(a).tobytes())
+    key = h.digest()
+    hit = _MEMO.get(key)
+    if hit is None:
+        hit = fn()
+        if len(_MEMO) >= _MEMO_SIZE:
+            _MEMO.pop(next(iter(_MEMO)))
+        _MEMO[key] = hit
+    return hit
+
+
+def entry_kinds(M: np.ndarray) -> np.ndarray:
+    """Per entry of the mode stack M (N, a, b): 0 zero in every mode, 1 one value in every
+    mode, 2 varying. The kernel skips the zeros and broadcasts the constants."""
+    same = np.all(M == M[:1], axis=0)
+    return np.where(same, np.where(M[0] != 0, 1, 0), 2).astype(np.int8)
+
 
 def kernel_cached() -> bool:
     """Whether the compiled kernel is already loaded or in numba's on-disk cache.
@@ -72,14 +104,18 @@ def simulate_problem(
     Ts, K = problem.Ts, problem.nsteps
     S = int(problem.scenario.simulation.substeps)
     Kg = np.einsum("ab,ibp->iap", g.Lambda, g.T)  # Lambda T_i
-    Phi, Gu, Ge = discretize_observer(sysm.A, sysm.B, sysm.C, sysm.F, g.L, Kg, g.zeta, Ts)
+    Phi, Gu, Ge = _memo("observer", (sysm.A, sysm.B, sysm.C, sysm.F, g.L, Kg, g.zeta, Ts),
+                        lambda: discretize_observer(sysm.A, sysm.B, sysm.C, sysm.F, g.L, Kg,
+                                                    g.zeta, Ts))
     nrec = K // record_every + 1
-    o_mode = np.empty((R, nrec), np.int64)
-    o_x = np.empty((R, nrec, n))
-    o_xh = np.empty((R, nrec, n))
-    o_g = np.empty((R, nrec, r))
-    o_gh = np.empty((R, nrec, r))
-    o_u = np.empty((R, nrec, m))
+    # the kernel writes (time, component, run), runs innermost like its lanes; users get
+    # (run, time, component) views of the same memory
+    o_mode = np.empty((nrec, R), np.int64)
+    o_x = np.empty((nrec, n, R))
+    o_xh = np.empty((nrec, n, R))
+    o_g = np.empty((nrec, r, R))
+    o_gh = np.empty((nrec, r, R))
+    o_u = np.empty((nrec, m, R))
     status = np.empty(R, np.int64)
     dstep = np.empty(R, np.int64)
     dstate = np.empty(R, np.int64)
@@ -87,10 +123,17 @@ def simulate_problem(
     if problem.per_run_signals:
         tab_g = tab_f = np.zeros((1, 1))
     else:  # time-only signals, tabulated once on the half-step grid, shared by all runs
-        tj = np.arange(2 * S * (K + 1) + 1) * (0.5 * Ts / S)
         prm0 = prm[:, 0] if R else np.zeros(P)
-        tab_g = np.ascontiguousarray(s.evaluate("g", tj, prm0))
-        tab_f = np.ascontiguousarray(s.evaluate("f", tj, prm0))
+
+        def table():
+            tj = np.arange(2 * S * (K + 1) + 1) * (0.5 * Ts / S)
+            return (np.ascontiguousarray(s.evaluate("g", tj, prm0)),
+                    np.ascontiguousarray(s.evaluate("f", tj, prm0)))
+
+        ch = s.channels
+        tab_g, tab_f = _memo("signals", (s.code, s.consts, s.starts, s.cstarts, ch["g"].start,
+                                         ch["g"].stop, ch["f"].start, ch["f"].stop, prm0, Ts,
+                                         K, S), table)
     run_kernel(
         sysm.A, sysm.B, sysm.F, sysm.C,
         Phi, Gu, Ge, Kg, float(g.zeta),
@@ -101,11 +144,13 @@ def simulate_problem(
         pt, pm, poff, np.ascontiguousarray(x0), xh0, gh0,
         Ts, K, S, int(record_every), float(problem.scenario.simulation.divergence_bound),
         o_mode, o_x, o_xh, o_g, o_gh, o_u, status, dstep, dstate,
-        *(np.any(M != 0, axis=0) for M in (sysm.A, sysm.B, sysm.F, sysm.C, Kg, Phi, Gu, Ge,
-                                          so.A21, so.A22, so.F2, so.B2pinv)),
+        *(entry_kinds(M) for M in (sysm.A, sysm.B, sysm.F, sysm.C, Kg, Phi, Gu, Ge,
+                                   so.A21, so.A22, so.F2, so.B2pinv)),
     )
     t = np.arange(nrec) * record_every * Ts
     return SimResult(
         problem=problem, seed=int(seed), runs=idx, t=t,
-        mode=o_mode, x=o_x, xhat=o_xh, g=o_g, ghat=o_gh, u=o_u, diverged=status.astype(bool),
+        mode=o_mode.T, x=o_x.transpose(2, 0, 1), xhat=o_xh.transpose(2, 0, 1),
+        g=o_g.transpose(2, 0, 1), ghat=o_gh.transpose(2, 0, 1), u=o_u.transpose(2, 0, 1),
+        diverged=status.astype(bool),
         div_step=dstep, div_state=dstate, paths=drawn, record_every=int(record_every))

@@ -12,7 +12,7 @@ trajectory does not depend on the block size, the chunking or the thread count.
 
 One control interval [t_k, t_k + Ts] (the flight computer's cycle):
 
-1. sample y_k = C_i x(t_k) and e_y = y_k - C_i xhat_k (mode i = r(t_k) is known);
+1. sample e_y = y_k - C_i xhat_k = C_i (x(t_k) - xhat_k) (mode i = r(t_k) is known);
 2. control u_k from (xhat_k, ghat_k) by the law of :mod:`mjftc.control.laws`, held (ZOH)
    (ghat_k = eta_k + zeta K_i e_y,k, the FAFE law (28) in integrated form);
 3. observer (26) with (28), state z = [xhat; eta]: exact model propagation with u + f and
@@ -123,6 +123,32 @@ def _vpow(X, cf, P, nl, mf, mi, tmp):
 
 
 @numba.njit(inline="always", **_opts)
+def _madd(acc, kind, M, Ml, i, j, v, jv, nl):
+    """acc[q] += M_{mode(q)}[i, j] * v[jv, q]: nothing for a structural zero (kind 0), one
+    broadcast value for an entry equal in every mode (1), the lane-major copy otherwise (2).
+    Skipping an exact zero and broadcasting an equal value leave every sum bit-identical."""
+    if kind == 1:
+        c = M[0, i, j]
+        for q in range(nl):
+            acc[q] += c * v[jv, q]
+    elif kind == 2:
+        for q in range(nl):
+            acc[q] += Ml[i, j, q] * v[jv, q]
+
+
+@numba.njit(inline="always", **_opts)
+def _maddc(acc, kind, M, Ml, i, j, c, nl):
+    """acc[q] += M_{mode(q)}[i, j] * c for a scalar c (kinds as in _madd)."""
+    if kind == 1:
+        v = M[0, i, j] * c
+        for q in range(nl):
+            acc[q] += v
+    elif kind == 2:
+        for q in range(nl):
+            acc[q] += Ml[i, j, q] * c
+
+
+@numba.njit(inline="always", **_opts)
 def _advance(q, tnow, mode, ptr, path_t, path_m, end):
     """Take every switch of lane q at or before tnow."""
     while ptr[q] < end and path_t[ptr[q]] <= tnow:
@@ -131,14 +157,16 @@ def _advance(q, tnow, mode, ptr, path_t, path_m, end):
 
 
 @numba.njit(**_opts)
-def _load_lane(q, md, A, B, C, K, Phi, Gu, Ge, A21, A22, F2, B2pinv,
-               Al, Bl, Cl, Kl, Phl, Gul, Gel, A21l, A22l, F2l, B2l):
+def _load_lane(q, md, A, B, F, C, K, Phi, Gu, Ge, A21, A22, F2, B2pinv,
+               Al, Bl, Fl, Cl, Kl, Phl, Gul, Gel, A21l, A22l, F2l, B2l):
     """Copy mode md's matrices into lane q of the lane-major copies."""
     for i in range(A.shape[1]):
         for j in range(A.shape[2]):
             Al[i, j, q] = A[md, i, j]
         for j in range(B.shape[2]):
             Bl[i, j, q] = B[md, i, j]
+        for j in range(F.shape[2]):
+            Fl[i, j, q] = F[md, i, j]
     for i in range(C.shape[1]):
         for j in range(C.shape[2]):
             Cl[i, j, q] = C[md, i, j]
@@ -189,13 +217,12 @@ def run_kernel(
     x0, xhat0, ghat0,
     # time grid
     Ts, nsteps, S, rec_every, bound,
-    # outputs, (R, nrec) and (R, nrec, dim)
+    # outputs, (nrec, R) and (nrec, dim, R); the engine hands out (R, nrec, dim) views
     o_mode, o_x, o_xhat, o_g, o_ghat, o_u, status, div_step, div_state,
-    # structural nonzeros of each matrix over all modes (an exact zero adds nothing, so
-    # skipping it leaves every sum bit-identical): A, B, F, C, K, Phi, Gu, Ge, A21, A22, F2, B2+
-    nzA, nzB, nzF, nzC, nzK, nzPhi, nzGu, nzGe, nzA21, nzA22, nzF2, nzB2,
+    # kind of each matrix entry over the modes (int8): 0 zero in every mode, 1 the same value
+    # in every mode, 2 varying (see _madd): A, B, F, C, K, Phi, Gu, Ge, A21, A22, F2, B2+
+    kA, kB, kF, kC, kK, kPhi, kGu, kGe, kA21, kA22, kF2, kB2,
 ):
-    N = A.shape[0]
     n = A.shape[1]
     m = B.shape[2]
     r = F.shape[2]
@@ -206,7 +233,6 @@ def run_kernel(
     nblocks = (R + LANES - 1) // LANES
     nsig_g = g1 - g0
     nsig_f = f1 - f0
-    nst = 2 * S + 1
     for b in prange(nblocks):
         lo = b * LANES
         nl = min(LANES, R - lo)
@@ -216,13 +242,15 @@ def run_kernel(
         gh = np.empty((r, nl))
         etah = np.empty((r, nl))
         ey = np.empty((p, nl))
-        y = np.empty((p, nl))
+        dx = np.empty((n, nl))
+        uf = np.empty((m, nl))  # u + f, the observer's input
         u = np.empty((m, nl))
         fk = np.empty((m, nl))
         gk = np.empty((r, nl))
         acc = np.empty(nl)
         mode = np.empty(nl, np.int64)
         ptr = np.empty(nl, np.int64)
+        nxt = np.empty(nl)  # time of the lane's next switch (inf: none)
         alive = np.ones(nl, np.bool_)
         okv = np.empty(nl, np.bool_)
         tc = np.empty(nl)
@@ -233,7 +261,6 @@ def run_kernel(
         xs = np.empty((nz, nl))
         bu = np.empty((n, nl))  # B_i u, constant over the interval
         frc = np.empty((3, n, nl))  # forcing B (u + f) + F g at the stage times
-        wmode = np.empty((N, nst, n))  # B_i f(t_s) + F_i g(t_s) per mode, regular lanes
         sg = np.empty((1, max(nsig_g, 1)))
         sf = np.empty((1, max(nsig_f, 1)))
         sf3 = np.empty((3, max(nsig_f, 1)))
@@ -253,6 +280,7 @@ def run_kernel(
         lmode = np.full(nl, -1, np.int64)
         Al = np.empty((n, n, nl))
         Bl = np.empty((n, m, nl))
+        Fl = np.empty((n, r, nl))
         Cl = np.empty((p, n, nl))
         Kl = np.empty((r, p, nl))
         Phl = np.empty((nz, nz, nl))
@@ -271,6 +299,7 @@ def run_kernel(
                 etah[i, q] = ghat0[i, rr]
             mode[q] = path_m[path_off[rr]]
             ptr[q] = path_off[rr] + 1
+            nxt[q] = path_t[ptr[q]] if ptr[q] < path_off[rr + 1] else math.inf
             status[rr] = 0
             div_step[rr] = -1
             div_state[rr] = -1
@@ -279,8 +308,8 @@ def run_kernel(
             t = k * Ts
             for q in range(nl):
                 if lmode[q] != mode[q]:
-                    _load_lane(q, mode[q], A, B, C, K, Phi, Gu, Ge, A21, A22, F2, B2pinv,
-                               Al, Bl, Cl, Kl, Phl, Gul, Gel, A21l, A22l, F2l, B2l)
+                    _load_lane(q, mode[q], A, B, F, C, K, Phi, Gu, Ge, A21, A22, F2, B2pinv,
+                               Al, Bl, Fl, Cl, Kl, Phl, Gul, Gel, A21l, A22l, F2l, B2l)
                     lmode[q] = mode[q]
             # ---- signals: g(t_k) for the record; f averaged over the coming interval
             if per_run_signals:
@@ -308,27 +337,23 @@ def run_kernel(
                     for q in range(nl):
                         fk[c, q] = v
             # ---- 1. measurement and output error
+            for j in range(n):
+                for q in range(nl):
+                    dx[j, q] = x[j, q] - xh[j, q]
             for a in range(p):
                 for q in range(nl):
-                    y[a, q] = 0.0
-                    ey[a, q] = 0.0
+                    acc[q] = 0.0
                 for j in range(n):
-                    if not nzC[a, j]:
-                        continue
-                    for q in range(nl):
-                        cc = Cl[a, j, q]
-                        y[a, q] += cc * x[j, q]
-                        ey[a, q] += cc * (x[j, q] - xh[j, q])
+                    _madd(acc, kC[a, j], C, Cl, a, j, dx, j, nl)
+                for q in range(nl):
+                    ey[a, q] = acc[q]
             # ghat_k = eta_k + zeta K_i e_y,k  (eq. (28) integrated; at k = 0 eta_0 is set so
             # that ghat_0 is the given initial value)
             for i in range(r):
                 for q in range(nl):
                     acc[q] = 0.0
                 for j in range(p):
-                    if not nzK[i, j]:
-                        continue
-                    for q in range(nl):
-                        acc[q] += Kl[i, j, q] * ey[j, q]
+                    _madd(acc, kK[i, j], K, Kl, i, j, ey, j, nl)
                 if k == 0:
                     for q in range(nl):
                         etah[i, q] -= zeta * acc[q]
@@ -378,38 +403,40 @@ def run_kernel(
                             eps * s + eta * min(1.0, max(-1.0, s / phi))))
                         ades[a, q] = v - chi * z1da[a, q]
                 # a_des - A21 x1 - A22 x2 - F2 ghat
+                for q in range(nl):
+                    acc[q] = 0.0
                 for j in range(kk):
-                    if not (nzA21[a, j] or nzA22[a, j]):
-                        continue
-                    for q in range(nl):
-                        ades[a, q] -= (A21l[a, j, q] * xh[j, q]
-                                       + A22l[a, j, q] * xh[kk + j, q])
+                    _madd(acc, kA21[a, j], A21, A21l, a, j, xh, j, nl)
+                    _madd(acc, kA22[a, j], A22, A22l, a, j, xh, kk + j, nl)
                 for j in range(r):
-                    if not nzF2[a, j]:
-                        continue
-                    for q in range(nl):
-                        ades[a, q] -= F2l[a, j, q] * gh[j, q]
+                    _madd(acc, kF2[a, j], F2, F2l, a, j, gh, j, nl)
+                for q in range(nl):
+                    ades[a, q] -= acc[q]
             for c in range(m):
                 for q in range(nl):
-                    u[c, q] = -fk[c, q]
+                    acc[q] = -fk[c, q]
                 for a in range(kk):
-                    if not nzB2[c, a]:
-                        continue
-                    for q in range(nl):
-                        u[c, q] += B2l[c, a, q] * ades[a, q]
-            # ---- record, straight into the (run, time, component) layout users get
+                    _madd(acc, kB2[c, a], B2pinv, B2l, c, a, ades, a, nl)
+                for q in range(nl):
+                    u[c, q] = acc[q]
+                    uf[c, q] = acc[q] + fk[c, q]
+            # ---- record, (time, component, run): a block writes whole rows of lanes
             if k % rec_every == 0:
                 for q in range(nl):
-                    rr = lo + q
-                    o_mode[rr, rec] = mode[q]
-                    for i in range(n):
-                        o_x[rr, rec, i] = x[i, q]
-                        o_xhat[rr, rec, i] = xh[i, q]
-                    for i in range(r):
-                        o_g[rr, rec, i] = gk[i, q]
-                        o_ghat[rr, rec, i] = gh[i, q]
-                    for i in range(m):
-                        o_u[rr, rec, i] = u[i, q]
+                    o_mode[rec, lo + q] = mode[q]
+                for i in range(n):
+                    for q in range(nl):
+                        o_x[rec, i, lo + q] = x[i, q]
+                    for q in range(nl):
+                        o_xhat[rec, i, lo + q] = xh[i, q]
+                for i in range(r):
+                    for q in range(nl):
+                        o_g[rec, i, lo + q] = gk[i, q]
+                    for q in range(nl):
+                        o_ghat[rec, i, lo + q] = gh[i, q]
+                for i in range(m):
+                    for q in range(nl):
+                        o_u[rec, i, lo + q] = u[i, q]
                 rec += 1
             if k == nsteps:
                 break
@@ -418,25 +445,13 @@ def run_kernel(
                 for q in range(nl):
                     acc[q] = 0.0
                 for j in range(n):
-                    if not nzPhi[i, j]:
-                        continue
-                    for q in range(nl):
-                        acc[q] += Phl[i, j, q] * xh[j, q]
+                    _madd(acc, kPhi[i, j], Phi, Phl, i, j, xh, j, nl)
                 for j in range(r):
-                    if not nzPhi[i, n + j]:
-                        continue
-                    for q in range(nl):
-                        acc[q] += Phl[i, n + j, q] * etah[j, q]
+                    _madd(acc, kPhi[i, n + j], Phi, Phl, i, n + j, etah, j, nl)
                 for j in range(m):
-                    if not nzGu[i, j]:
-                        continue
-                    for q in range(nl):
-                        acc[q] += Gul[i, j, q] * (u[j, q] + fk[j, q])
+                    _madd(acc, kGu[i, j], Gu, Gul, i, j, uf, j, nl)
                 for j in range(p):
-                    if not nzGe[i, j]:
-                        continue
-                    for q in range(nl):
-                        acc[q] += Gel[i, j, q] * ey[j, q]
+                    _madd(acc, kGe[i, j], Ge, Gel, i, j, ey, j, nl)
                 for q in range(nl):
                     xs[i, q] = acc[q]
             for i in range(n):
@@ -447,60 +462,58 @@ def run_kernel(
                     etah[i, q] = xs[n + i, q]
             # ---- 4. plant over [t, t + Ts], split at switches
             tend = (k + 1) * Ts
-            if not per_run_signals:
-                base = 2 * S * k
-                for md in range(N):
-                    for j in range(nst):
-                        for i in range(n):
-                            v = 0.0
-                            for c in range(nsig_f):
-                                if nzB[i, c]:
-                                    v += B[md, i, c] * tab_f[base + j, c]
-                            for c in range(nsig_g):
-                                if nzF[i, c]:
-                                    v += F[md, i, c] * tab_g[base + j, c]
-                            wmode[md, j, i] = v
             for q in range(nl):
                 tc[q] = t
             while True:
-                busy = False
+                # a lane takes its switches when it reaches them (rare: a branch per lane);
+                # the segment ends are then computed for all lanes at once
                 for q in range(nl):
-                    _advance(q, tc[q], mode, ptr, path_t, path_m, path_off[lo + q + 1])
-                    if lmode[q] != mode[q]:
-                        _load_lane(q, mode[q], A, B, C, K, Phi, Gu, Ge, A21, A22, F2, B2pinv,
-                                   Al, Bl, Cl, Kl, Phl, Gul, Gel, A21l, A22l, F2l, B2l)
-                        lmode[q] = mode[q]
-                    nxt = path_t[ptr[q]] if ptr[q] < path_off[lo + q + 1] else math.inf
-                    te[q] = min(nxt, tend)
-                    h[q] = (te[q] - tc[q]) / S
-                    if te[q] > tc[q]:
-                        busy = True
-                if not busy:
+                    if nxt[q] <= tc[q]:
+                        _advance(q, tc[q], mode, ptr, path_t, path_m, path_off[lo + q + 1])
+                        nxt[q] = (path_t[ptr[q]] if ptr[q] < path_off[lo + q + 1]
+                                  else math.inf)
+                        if lmode[q] != mode[q]:
+                            _load_lane(q, mode[q], A, B, F, C, K, Phi, Gu, Ge, A21, A22, F2,
+                                       B2pinv, Al, Bl, Fl, Cl, Kl, Phl, Gul, Gel, A21l, A22l,
+                                       F2l, B2l)
+                            lmode[q] = mode[q]
+                nbusy = 0
+                nreg = 0
+                for q in range(nl):
+                    tq = min(nxt[q], tend)
+                    te[q] = tq
+                    h[q] = (tq - tc[q]) / S
+                    nbusy += 1 if tq > tc[q] else 0
+                    nreg += 1 if (tc[q] == t) & (tq == tend) else 0
+                if nbusy == 0:
                     break
-                # lanes on the regular grid (no switch, shared signals) use wmode
-                regular_all = not per_run_signals
-                if regular_all:
-                    for q in range(nl):
-                        if not (tc[q] == t and te[q] == tend):
-                            regular_all = False
+                # every lane on the regular grid (no switch inside, shared signals): the
+                # forcing comes from the signal table, for all lanes at once
+                regular_all = (not per_run_signals) and nreg == nl
                 for i in range(n):
                     for q in range(nl):
                         acc[q] = 0.0
                     for j in range(m):
-                        if not nzB[i, j]:
-                            continue
-                        for q in range(nl):
-                            acc[q] += Bl[i, j, q] * u[j, q]
+                        _madd(acc, kB[i, j], B, Bl, i, j, u, j, nl)
                     for q in range(nl):
                         bu[i, q] = acc[q]
                 for st in range(S):
                     # forcing at the three stage times of this sub-step
+                    # B_i f(t_s) + F_i g(t_s) is summed in the same order on every path (zero,
+                    # then the B terms, then the F terms), so a lane's forcing has the same
+                    # bits whether its block has a switching lane or not
                     if regular_all:
                         for sidx in range(3):
-                            jj = 2 * st + sidx
+                            jt = 2 * S * k + 2 * st + sidx
                             for i in range(n):
                                 for q in range(nl):
-                                    frc[sidx, i, q] = bu[i, q] + wmode[mode[q], jj, i]
+                                    acc[q] = 0.0
+                                for c in range(nsig_f):
+                                    _maddc(acc, kB[i, c], B, Bl, i, c, tab_f[jt, c], nl)
+                                for c in range(nsig_g):
+                                    _maddc(acc, kF[i, c], F, Fl, i, c, tab_g[jt, c], nl)
+                                for q in range(nl):
+                                    frc[sidx, i, q] = bu[i, q] + acc[q]
                     else:
                         for q in range(nl):
                             md = mode[q]
@@ -513,9 +526,16 @@ def run_kernel(
                                         frc[sidx, i, q] = 0.0
                                     continue
                                 if regular:
-                                    jj = 2 * st + sidx
+                                    jt = 2 * S * k + 2 * st + sidx
                                     for i in range(n):
-                                        frc[sidx, i, q] = bu[i, q] + wmode[md, jj, i]
+                                        v = 0.0
+                                        for c in range(nsig_f):
+                                            if kB[i, c]:
+                                                v += B[md, i, c] * tab_f[jt, c]
+                                        for c in range(nsig_g):
+                                            if kF[i, c]:
+                                                v += F[md, i, c] * tab_g[jt, c]
+                                        frc[sidx, i, q] = bu[i, q] + v
                                     continue
                                 ts_ = tc[q] + (st + 0.5 * sidx) * h[q]
                                 _eval_signals(code, consts, starts, cstarts, g0, g1, ts_, prm,
@@ -545,10 +565,7 @@ def run_kernel(
                             for q in range(nl):
                                 acc[q] = frc[sidx, i, q]
                             for j in range(n):
-                                if not nzA[i, j]:
-                                    continue
-                                for q in range(nl):
-                                    acc[q] += Al[i, j, q] * xs[j, q]
+                                _madd(acc, kA[i, j], A, Al, i, j, xs, j, nl)
                             for q in range(nl):
                                 kst[stage, i, q] = acc[q]
                     for i in range(n):
@@ -559,18 +576,21 @@ def run_kernel(
                     tc[q] = te[q]
             # a switch exactly at t_{k+1} holds from t_{k+1} on (right-continuous path)
             for q in range(nl):
-                _advance(q, tend, mode, ptr, path_t, path_m, path_off[lo + q + 1])
+                if nxt[q] <= tend:
+                    _advance(q, tend, mode, ptr, path_t, path_m, path_off[lo + q + 1])
+                    nxt[q] = path_t[ptr[q]] if ptr[q] < path_off[lo + q + 1] else math.inf
             # ---- divergence: non-finite or beyond the bound stops the lane
             for q in range(nl):
                 okv[q] = True
+            # (& rather than 'and': no branch per element, so the loops vectorise)
             for i in range(n):
                 for q in range(nl):
-                    okv[q] = okv[q] and abs(x[i, q]) <= bound and abs(xh[i, q]) <= bound
+                    okv[q] = okv[q] & (abs(x[i, q]) <= bound) & (abs(xh[i, q]) <= bound)
             for i in range(r):
                 for q in range(nl):
-                    okv[q] = okv[q] and abs(etah[i, q]) <= bound
+                    okv[q] = okv[q] & (abs(etah[i, q]) <= bound)
             for q in range(nl):
-                if alive[q] and not okv[q]:
+                if not okv[q] and alive[q]:
                     bad = -1
                     for i in range(n):
                         if not (abs(x[i, q]) <= bound and abs(xh[i, q]) <= bound):
