@@ -594,7 +594,7 @@ def write_figures(out: Path, summary: dict) -> list[Path]:
 
     axes = [k[len("attitude."):] for k in B if k.startswith("attitude.")]
     fig, axs = plt.subplots(len(axes), 1, figsize=(7, 2.2 * len(axes) + 0.8), sharex=True,
-                            squeeze=False)
+                            squeeze=False, layout="constrained")
     for ax, a in zip(axs[:, 0], axes, strict=True):
         b = np.asarray(B[f"attitude.{a}"], float)
         ax.fill_between(t, b[:, 0], b[:, 2], alpha=0.3, label="5-95 %")
@@ -604,10 +604,9 @@ def write_figures(out: Path, summary: dict) -> list[Path]:
         ax.legend(loc="upper right", fontsize=8)
     axs[-1, 0].set_xlabel("time [s]")
     fig.suptitle(f"Attitude over {n} runs: 5-50-95 % percentile bands")
-    fig.tight_layout()
     save(fig, "attitude_bands.png")
 
-    fig, (ax1, ax2) = plt.subplots(2, 1, figsize=(7, 6), sharex=True)
+    fig, (ax1, ax2) = plt.subplots(2, 1, figsize=(7, 6), sharex=True, layout="constrained")
     b = np.asarray(B["error_norm"], float)
     ax1.fill_between(t, b[:, 0], b[:, 2], alpha=0.3, label="5-95 %")
     ax1.plot(t, b[:, 1], lw=1.2, label="median")
@@ -631,7 +630,6 @@ def write_figures(out: Path, summary: dict) -> list[Path]:
     ax2.grid(alpha=0.3)
     ax2.legend(fontsize=8)
     fig.suptitle(f"Estimation error over {n} runs")
-    fig.tight_layout()
     save(fig, "error_bands.png")
 
     grp = zarr.open_group(str(out / st.STORE_NAME), mode="r", zarr_format=3)
@@ -642,7 +640,7 @@ def write_figures(out: Path, summary: dict) -> list[Path]:
         vals.append(np.asarray(grp["ise_e"][lo:hi]))
     v = np.concatenate(vals) if vals else np.zeros(0)
     v = v[np.isfinite(v)]
-    fig, ax = plt.subplots(figsize=(7, 4))
+    fig, ax = plt.subplots(figsize=(7, 4), layout="constrained")
     if v.size:
         ax.hist(v, bins=min(60, max(10, int(np.sqrt(v.size)))), alpha=0.8, label=f"{v.size} runs")
         ie = summary["ise_e"]
@@ -653,11 +651,10 @@ def write_figures(out: Path, summary: dict) -> list[Path]:
     ax.set_title("Integrated squared estimation error (stochastic stability, Def. 1)")
     ax.grid(alpha=0.3)
     ax.legend(fontsize=8)
-    fig.tight_layout()
     save(fig, "ise_histogram.png")
 
     oc = summary["occupancy"]
-    fig, (ax1, ax2) = plt.subplots(1, 2, figsize=(11, 4))
+    fig, (ax1, ax2) = plt.subplots(1, 2, figsize=(11, 4), layout="constrained")
     modes = np.asarray(oc["modes"])
     w = 0.27
     ax1.bar(modes - w, oc["time_fraction_mean"], w, label="Monte Carlo (mean)",
@@ -683,7 +680,6 @@ def write_figures(out: Path, summary: dict) -> list[Path]:
     ax2.legend(fontsize=7, ncol=2)
     ax2.grid(alpha=0.3)
     fig.suptitle(f"Mode occupancy over {n} runs")
-    fig.tight_layout()
     save(fig, "mode_occupancy.png")
     return paths
 
