@@ -1,6 +1,7 @@
 """Monte Carlo throughput and memory: mjftc campaigns vs python-control per path.
 
     python benchmarks/bench_montecarlo.py [--sizes 1,10,100,1000,10000] [--big] [--workers 1]
+        [--repeats 3] [--phases]
 
 For each N: a full ``mjftc montecarlo`` campaign of the paper scenario (10 s at 1 kHz) in a
 fresh subprocess (wall time incl. process start-up, the numba cache load and the summary),
@@ -33,7 +34,57 @@ import numpy as np
 BIN = Path(sys.executable).parent / "mjftc"
 
 
-def campaign(N: int, workers: int) -> dict:
+def campaign(N: int, workers: int, repeats: int = 1) -> dict:
+    runs = [_campaign(N, workers) for _ in range(repeats)]
+    walls = sorted(r["wall_s"] for r in runs)
+    med = walls[len(walls) // 2]
+    return {"N": N, "wall_s": med, "wall_range_s": [walls[0], walls[-1]], "runs_per_s": N / med,
+            "steps_per_s": N * 10_000 / med,
+            "peak_rss_MiB": max(r["peak_rss_MiB"] for r in runs)}
+
+
+def phases(N: int = 10_000) -> dict:
+    """Where a campaign's wall time goes: run_campaign in this process (one worker, the
+    in-process executor), with wall-clock timers around its parts. The kernel and the
+    chunk's metrics run in the worker thread, concurrently with the writes of the main
+    thread, so the parts add up to more than the wall time."""
+    import collections
+
+    import mjftc.campaign.montecarlo as M
+    import mjftc.campaign.storage as st
+    import mjftc.sim.engine as E
+
+    acc: dict = collections.defaultdict(float)
+
+    def timed(mod, name, key):
+        f = getattr(mod, name)
+
+        def w(*a, **k):
+            t0 = time.perf_counter()
+            try:
+                return f(*a, **k)
+            finally:
+                acc[key] += time.perf_counter() - t0
+        setattr(mod, name, w)
+        return mod, name, f
+
+    saved = [timed(M, "compute_chunk", "chunk in the worker thread (all)"),
+             timed(E, "run_kernel", "  of which the compiled kernel"),
+             timed(M, "chunk_arrays", "  of which the chunk's metrics and norms"),
+             timed(st, "write_chunk", "store writes (main thread)"),
+             timed(M, "summarize", "summary.json"),
+             timed(M, "write_figures", "figures")]
+    out = Path(tempfile.mkdtemp(prefix="bench_ph_")) / "mc"
+    t0 = time.perf_counter()
+    M.run_campaign("paper", out, runs=N, workers=1)
+    wall = time.perf_counter() - t0
+    for mod, name, f in saved:
+        setattr(mod, name, f)
+    shutil.rmtree(out.parent, ignore_errors=True)
+    return {"N": N, "run_campaign_wall_s": wall, **dict(acc)}
+
+
+def _campaign(N: int, workers: int) -> dict:
     out = Path(tempfile.mkdtemp(prefix="bench_mc_")) / "mc"
     cmd = [str(BIN), "montecarlo", "paper", "--runs", str(N), "--out", str(out),
            "--workers", str(workers), "--chunk", str(min(1024, max(64, N // (4 * workers))))]
@@ -50,16 +101,20 @@ def campaign(N: int, workers: int) -> dict:
             "peak_rss_MiB": max(after, before) / 1024}
 
 
-def kernel_only(N: int = 1024) -> dict:
+def kernel_only(N: int = 1024, repeats: int = 3) -> dict:
     from mjftc.api import prepare
     from mjftc.sim.engine import simulate_problem
 
     _, pb = prepare("paper")
     simulate_problem(pb, seed=1, runs=8, record_every=10)  # warm
-    t0 = time.perf_counter()
-    simulate_problem(pb, seed=1, runs=N, record_every=10)
-    wall = time.perf_counter() - t0
-    return {"N": N, "wall_s": wall, "steps_per_s": N * pb.nsteps / wall}
+    walls = []
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        simulate_problem(pb, seed=1, runs=N, record_every=10)
+        walls.append(time.perf_counter() - t0)
+    wall = sorted(walls)[len(walls) // 2]
+    return {"N": N, "wall_s": wall, "wall_range_s": [min(walls), max(walls)],
+            "steps_per_s": N * pb.nsteps / wall}
 
 
 def python_control_per_path() -> dict:
@@ -104,22 +159,35 @@ def main():
     ap.add_argument("--sizes", default="1,10,100,1000,10000")
     ap.add_argument("--workers", type=int, default=1)
     ap.add_argument("--big", action="store_true", help="also N = 100000 (memory)")
+    ap.add_argument("--repeats", type=int, default=1, help="campaigns per N (median)")
+    ap.add_argument("--phases", action="store_true",
+                    help="also time the parts of a 10^4-run campaign in this process")
     a = ap.parse_args()
     sizes = [int(x) for x in a.sizes.split(",")] + ([100_000] if a.big else [])
-    rows = [campaign(N, a.workers) for N in sizes]
-    ko = kernel_only()
+    rows = [campaign(N, a.workers, a.repeats if N <= 10_000 else 1) for N in sizes]
+    kos = [kernel_only(1024), kernel_only(10_000, 1)]
     pc = python_control_per_path()
-    print("\n| N | wall [s] | runs/s | trajectory-steps/s | peak RSS [MiB] |")
+    ph = phases() if a.phases else None
+    print("\n| N | wall [s] (median, range) | runs/s | trajectory-steps/s | peak RSS [MiB] |")
     print("|---|---|---|---|---|")
     for r in rows:
-        print(f"| {r['N']} | {r['wall_s']:.2f} | {r['runs_per_s']:.1f} | {r['steps_per_s']:.3g} "
-              f"| {r['peak_rss_MiB']:.0f} |")
-    print(f"\nkernel only (simulate_problem, N = {ko['N']}, warm): {ko['steps_per_s']:.3g} "
-          "steps/s")
+        lo, hi = r["wall_range_s"]
+        print(f"| {r['N']} | {r['wall_s']:.2f} ({lo:.2f}-{hi:.2f}) | {r['runs_per_s']:.1f} "
+              f"| {r['steps_per_s']:.3g} | {r['peak_rss_MiB']:.0f} |")
+    for ko in kos:
+        print(f"\nkernel only (simulate_problem, N = {ko['N']}, warm): {ko['wall_s']:.2f} s, "
+              f"{ko['steps_per_s']:.3g} steps/s")
+    ko = kos[0]
+    if ph:
+        print(f"\nparts of a {ph['N']}-run campaign in one process "
+              f"(run_campaign {ph['run_campaign_wall_s']:.2f} s wall):")
+        for k, v in ph.items():
+            if k not in ("N", "run_campaign_wall_s"):
+                print(f"  {k:45s} {v:6.2f} s")
     print(f"python-control input_output_response, one 10 s path: {pc['wall_s']:.2f} s "
           f"({pc['steps_per_s']:.3g} steps/s on the 1 kHz grid); ratio kernel/python-control "
           f"= {ko['steps_per_s'] / pc['steps_per_s']:.0f}x")
-    print(json.dumps({"campaign": rows, "kernel": ko, "python_control": pc}))
+    print(json.dumps({"campaign": rows, "kernel": kos, "python_control": pc, "phases": ph}))
 
 
 if __name__ == "__main__":

@@ -318,3 +318,36 @@ def test_existing_directory_without_resume_is_refused(tmp_path):
     r = _cli(toml, "--runs", 10, "--out", out)
     assert r.returncode == 2 and r.stderr.count("\n") == 1 and "--resume" in r.stderr
     assert (out / "keep.txt").read_text() == "precious" and len(list(out.iterdir())) == 1
+
+
+def test_time_blocks_do_not_change_store_or_summary(tmp_path, monkeypatch):
+    """The summary reads the record one time chunk (all runs) at a time; a store cut into
+    many time chunks (as for 10^5 runs) gives the same values and summary as one chunk."""
+    import mjftc.campaign.storage as st
+
+    sc = _linear(horizon=0.4)
+    run_campaign(sc, tmp_path / "a", runs=150, chunk=40, workers=1, figures=False)
+    za = json.loads((tmp_path / "a" / "ledger.json").read_text())["layout"]
+    assert st.CampaignLayout.from_json(za).time_chunk == za["n_time"]  # one block by default
+    monkeypatch.setattr(st, "BLOCK_MEMORY", 150 * 6 * 8 * 7)  # 7 record times per block
+    run_campaign(sc, tmp_path / "b", runs=150, chunk=40, workers=1, figures=False)
+    import zarr
+
+    zb = zarr.open_group(str(tmp_path / "b" / "campaign.zarr"), mode="r")
+    assert zb["state_error_norm"].chunks == (40, 7)
+    _stores_equal(tmp_path / "a", tmp_path / "b")
+
+
+def test_percentile_bands_equal_numpy_nanpercentile():
+    from mjftc.campaign.montecarlo import _percentile_bands
+
+    rng = np.random.default_rng(3)
+    a = rng.standard_normal((501, 40))
+    ref = np.nanpercentile(a, [5, 50, 95], axis=0).T
+    assert np.array_equal(_percentile_bands(a), ref)
+    a[rng.random(a.shape) < 0.2] = np.nan  # diverged runs are NaN after divergence
+    a[:, 3] = np.nan
+    with np.errstate(invalid="ignore"), pytest.warns(RuntimeWarning):
+        ref = np.nanpercentile(a, [5, 50, 95], axis=0).T
+    assert np.array_equal(_percentile_bands(a), ref, equal_nan=True)
+    assert np.all(np.isnan(_percentile_bands(a)[3]))

@@ -100,3 +100,19 @@ def test_divergence_is_flagged_with_time_state_and_partial_record():
     assert np.all(np.isfinite(res.x[0, :k]))
     assert np.all(np.isnan(res.x[0, k:]))
     assert "diverged at t =" in res.divergence_message(0)
+
+
+def test_memoised_inputs_follow_changed_gains():
+    """The engine caches the observer's discretisation by content: gains changed in place
+    give the result of a problem built with those gains, never the cached one."""
+    sc = matrices_scenario()
+    pb = build_problem(sc)
+    before = simulate_problem(pb, seed=2, runs=3)
+    pb.gains.L[...] *= 1.7
+    after = simulate_problem(pb, seed=2, runs=3)
+    fresh = build_problem(sc)
+    fresh.gains.L[...] *= 1.7
+    ref = simulate_problem(fresh, seed=2, runs=3)
+    assert not np.array_equal(before.xhat, after.xhat)
+    np.testing.assert_array_equal(after.xhat, ref.xhat)
+    np.testing.assert_array_equal(after.x, ref.x)
