@@ -87,7 +87,7 @@ def phases(N: int = 10_000) -> dict:
 def _campaign(N: int, workers: int) -> dict:
     out = Path(tempfile.mkdtemp(prefix="bench_mc_")) / "mc"
     cmd = [str(BIN), "montecarlo", "paper", "--runs", str(N), "--out", str(out),
-           "--workers", str(workers), "--chunk", str(min(1024, max(64, N // (4 * workers))))]
+           "--workers", str(workers)]  # the default chunk (256 runs), as a user runs it
     before = resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss
     t0 = time.perf_counter()
     r = subprocess.run(cmd, capture_output=True, text=True)

@@ -233,6 +233,12 @@ def run_kernel(
     nblocks = (R + LANES - 1) // LANES
     nsig_g = g1 - g0
     nsig_f = f1 - f0
+    forced = np.zeros(n, np.bool_)  # rows of B f + F g with some entry
+    for i in range(n):
+        for c in range(nsig_f):
+            forced[i] |= kB[i, c] != 0
+        for c in range(nsig_g):
+            forced[i] |= kF[i, c] != 0
     for b in prange(nblocks):
         lo = b * LANES
         nl = min(LANES, R - lo)
@@ -506,6 +512,10 @@ def run_kernel(
                         for sidx in range(3):
                             jt = 2 * S * k + 2 * st + sidx
                             for i in range(n):
+                                if not forced[i]:  # no B or F entry: bu + 0, exactly bu
+                                    for q in range(nl):
+                                        frc[sidx, i, q] = bu[i, q] + 0.0
+                                    continue
                                 for q in range(nl):
                                     acc[q] = 0.0
                                 for c in range(nsig_f):
@@ -552,22 +562,18 @@ def run_kernel(
                     # RK4 stages: k1 at x, k2 and k3 at the midpoint, k4 at the end
                     for stage in range(4):
                         sidx = 0 if stage == 0 else (1 if stage < 3 else 2)
-                        if stage == 0:
-                            for i in range(n):
-                                for q in range(nl):
-                                    xs[i, q] = x[i, q]
-                        else:
+                        if stage > 0:
                             cstep = 0.5 if stage < 3 else 1.0
                             for i in range(n):
                                 for q in range(nl):
                                     xs[i, q] = x[i, q] + cstep * h[q] * kst[stage - 1, i, q]
+                        src = x if stage == 0 else xs
                         for i in range(n):
+                            ks = kst[stage, i]  # the stage derivative is its own accumulator
                             for q in range(nl):
-                                acc[q] = frc[sidx, i, q]
+                                ks[q] = frc[sidx, i, q]
                             for j in range(n):
-                                _madd(acc, kA[i, j], A, Al, i, j, xs, j, nl)
-                            for q in range(nl):
-                                kst[stage, i, q] = acc[q]
+                                _madd(ks, kA[i, j], A, Al, i, j, src, j, nl)
                     for i in range(n):
                         for q in range(nl):
                             x[i, q] += (h[q] / 6.0) * (kst[0, i, q] + 2.0 * kst[1, i, q]
