@@ -104,11 +104,13 @@ def main():
     mm, mp = statistics.median(tm), statistics.median(tp)
     print("| what | median [s] |")
     print("|---|---|")
-    print(f"| mjftc kernel, one 10 s run, 1 kHz, RK4 (first call: {first:.2f} s) | {mm:.4f} |")
-    print(f"| python-control input_output_response, same closed loop (RK45) | {mp:.3f} |")
+    print(f"| mjftc simulate_problem, one 10 s run, 1 kHz, RK4 (first call: {first:.2f} s; "
+          f"range {min(tm):.4f}-{max(tm):.4f}) | {mm:.4f} |")
+    print(f"| python-control input_output_response, same closed loop (RK45; range "
+          f"{min(tp):.2f}-{max(tp):.2f}) | {mp:.3f} |")
     print(f"| ratio python-control / mjftc | {mp / mm:.0f}x |")
-    print(f"| `mjftc simulate paper`, process start to files written (warm) | "
-          f"{statistics.median(proc):.2f} |")
+    print(f"| `mjftc simulate paper`, process start to files written (warm; range "
+          f"{min(proc):.2f}-{max(proc):.2f}) | {statistics.median(proc):.2f} |")
     print(f"\nmax |angle| for t > 3 s: mjftc {np.abs(res.x[0][late, :3]).max():.4f} rad, "
           f"python-control continuous-time loop {np.abs(x_pc[late, :3]).max():.4f} rad")
     return 0

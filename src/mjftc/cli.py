@@ -64,13 +64,14 @@ def show(name: Scenario_):
     typer.echo(dump_scenario(load_scenario(name)), nl=False)
 
 
-def compile_notice():
-    """One line on stderr when the simulation kernel must be compiled first."""
+def compile_notice(runs: int = 1):
+    """One line on stderr when the kernel variant for ``runs`` must be compiled first."""
     from .sim.engine import kernel_cached
 
-    if not kernel_cached():
-        typer.echo("note: compiling the simulation kernel (once, about a minute; cached "
-                   "afterwards)", err=True)
+    if not kernel_cached(runs):
+        what = "single-run" if runs == 1 else "batch"
+        typer.echo(f"note: compiling the {what} simulation kernel (once, about a minute; "
+                   "cached afterwards)", err=True)
 
 
 def _check_out(out: Path):

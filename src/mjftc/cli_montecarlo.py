@@ -44,7 +44,7 @@ def _progress_bar():
 
 
 def register(app: typer.Typer) -> None:
-    from .cli import Scenario_, guarded
+    from .cli import Scenario_, compile_notice, guarded
 
     @app.command()
     @guarded
@@ -65,7 +65,18 @@ def register(app: typer.Typer) -> None:
         from .campaign import storage
         from .campaign.montecarlo import run_campaign
 
-        prog, cb = _progress_bar()
+        prog, bar = _progress_bar()
+        started = []
+
+        def cb(done, total):
+            # first call: arguments and store are valid, the chunks are about to run
+            if not started:
+                started.append(True)
+                if scheduler is None and done < total:
+                    compile_notice(runs=2)
+            if bar is not None:
+                bar(done, total)
+
         try:
             if prog is not None:
                 prog.start()

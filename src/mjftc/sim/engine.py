@@ -47,20 +47,27 @@ def entry_kinds(M: np.ndarray) -> np.ndarray:
     return np.where(same, np.where(M[0] != 0, 1, 0), 2).astype(np.int8)
 
 
-def kernel_cached() -> bool:
-    """Whether the compiled kernel is already loaded or in numba's on-disk cache.
+def _lanes_tag(R: int) -> tuple:
+    """The kernel's last argument: its type selects the compiled variant (one run / batch)."""
+    return (0,) if R == 1 else ()
 
-    When it is not, the next simulation compiles it first (about a minute on this kind of
-    machine, once); the CLI says so before it happens.
+
+def kernel_cached(runs: int = 1) -> bool:
+    """Whether the kernel variant for a batch of ``runs`` is loaded or in numba's disk cache.
+
+    The kernel is compiled in two variants of the same code (one run; a batch), each once,
+    about a minute on this kind of machine; the CLI says so before it happens.
     """
-    from pathlib import Path
+    import numba
 
-    from . import kernel
-
-    if run_kernel.signatures:
+    want = numba.typeof(_lanes_tag(runs))
+    if any(sig[-1] == want for sig in run_kernel.signatures):
         return True
-    cache = Path(kernel.__file__).parent / "__pycache__"
-    return any(cache.glob("kernel.run_kernel-*.nbi"))
+    try:  # numba's cache index (private API; on any surprise, assume it must compile)
+        overloads = run_kernel._cache._cache_file._load_index()
+        return any(key[0][-1] == want for key in overloads)
+    except Exception:
+        return False
 
 
 def simulate_problem(
@@ -146,6 +153,7 @@ def simulate_problem(
         o_mode, o_x, o_xh, o_g, o_gh, o_u, status, dstep, dstate,
         *(entry_kinds(M) for M in (sysm.A, sysm.B, sysm.F, sysm.C, Kg, Phi, Gu, Ge,
                                    so.A21, so.A22, so.F2, so.B2pinv)),
+        _lanes_tag(R),
     )
     t = np.arange(nrec) * record_every * Ts
     return SimResult(

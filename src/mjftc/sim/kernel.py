@@ -222,6 +222,8 @@ def run_kernel(
     # kind of each matrix entry over the modes (int8): 0 zero in every mode, 1 the same value
     # in every mode, 2 varying (see _madd): A, B, F, C, K, Phi, Gu, Ge, A21, A22, F2, B2+
     kA, kB, kF, kC, kK, kPhi, kGu, kGe, kA21, kA22, kF2, kB2,
+    # () for a batch; (0,) for a batch of exactly one run (see below)
+    one_lane,
 ):
     n = A.shape[1]
     m = B.shape[2]
@@ -241,7 +243,11 @@ def run_kernel(
             forced[i] |= kF[i, c] != 0
     for b in prange(nblocks):
         lo = b * LANES
-        nl = min(LANES, R - lo)
+        # The same code, compiled twice: for one_lane = (0,) the lane count is the constant 1,
+        # so LLVM removes every lane loop's set-up, vector body and remainder (a single run
+        # costs about half as much); for () it is the run-time block width. A lane computes
+        # the same bits either way (tested: a run alone equals the same run in a batch).
+        nl = 1 if len(one_lane) == 1 else min(LANES, R - lo)
         stack = np.empty(STACK)
         x = np.empty((n, nl))
         xh = np.empty((n, nl))
