@@ -120,6 +120,16 @@ def settling_times(t, y, ref, band) -> np.ndarray:
     return np.where(ok, np.asarray(t)[np.minimum(k, T - 1)], np.nan)
 
 
+def _norm(a) -> np.ndarray:
+    """Euclidean norm over the last axis of (runs, time, c), summing the components in
+    order; elementwise on (runs, time) slices, which is fast for the engine's layout (runs
+    innermost in memory), where np.linalg.norm's reduction over the last axis is not."""
+    s = a[..., 0] * a[..., 0]
+    for i in range(1, a.shape[-1]):
+        s += a[..., i] * a[..., i]
+    return np.sqrt(s)
+
+
 def _nanmax(a, axis):
     import warnings
 
@@ -130,9 +140,12 @@ def _nanmax(a, axis):
         return np.nanmax(a, axis=axis)
 
 
-def batch_metrics(res) -> dict:
+def batch_metrics(res, keep: dict | None = None) -> dict:
     """The metrics of ``metrics.json`` for all runs at once: leaves are arrays over runs,
-    (R,) for a number and (R, c) for a per-component list. See the module docstring."""
+    (R,) for a number and (R, c) for a per-component list. See the module docstring.
+
+    ``keep``, if given, receives the (runs, time) error norms ``state_error_norm``
+    ||x - xhat|| and ``fault_error_norm`` ||g - ghat|| (campaigns store them)."""
     pb = res.problem
     sysm = pb.system
     t = res.t
@@ -149,11 +162,13 @@ def batch_metrics(res) -> dict:
         states[name] = {"settling_time": settling_times(t, x[:, :, i], ref[i], band),
                         "final": np.where(valid.any(axis=1), fin, np.nan)}
     z1 = x[:, :, :k] - pb.control.xd
-    zn = np.linalg.norm(z1, axis=2)
+    zn = _norm(z1)
     late = t >= 0.3 * pb.horizon
-    ex = np.linalg.norm(x - xh, axis=2)
+    ex = _norm(x - xh)
     eg = g - gh
-    egn = np.linalg.norm(eg, axis=2)
+    egn = _norm(eg)
+    if keep is not None:
+        keep.update(state_error_norm=ex, fault_error_norm=egn)
     return {
         "states": states,
         "tracking_error": {"rms": rms(zn, axis=1), "peak": _nanmax(zn, axis=1),

@@ -33,6 +33,7 @@ import math
 import os
 import warnings
 from collections.abc import Callable
+from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 
 import numpy as np
@@ -93,7 +94,8 @@ def chunk_arrays(res, metric_names) -> dict[str, np.ndarray]:
     pb = res.problem
     k = pb.second_order.k
     N = pb.system.n_modes
-    flat = _flat_batch(batch_metrics(res), pb.system.state_names)
+    norms: dict = {}
+    flat = _flat_batch(batch_metrics(res, keep=norms), pb.system.state_names)
     met = np.full((len(metric_names), R), np.nan)
     for j, name in enumerate(metric_names):
         if name in flat:
@@ -103,8 +105,7 @@ def chunk_arrays(res, metric_names) -> dict[str, np.ndarray]:
     for q in range(R):
         tim[q] = res.paths[q].occupation(N)
         sw[q] = res.paths[q].n_switches
-    ex = np.linalg.norm(res.x - res.xhat, axis=2)
-    eg = np.linalg.norm(res.g - res.ghat, axis=2)
+    ex, eg = norms["state_error_norm"], norms["fault_error_norm"]
     e2 = ex**2 + eg**2
     ise = np.trapezoid(e2, res.t, axis=1) if res.t.size > 1 else np.zeros(R)
     out = {"metrics": np.ascontiguousarray(met.T)}
@@ -243,6 +244,10 @@ def run_campaign(
         # connect (or start the workers) before anything is written: an unreachable
         # scheduler leaves no directory behind
         ex = make_executor(workers, scheduler)
+    if figures:
+        import threading
+
+        threading.Thread(target=_preload_plotting, name="mjftc-preload", daemon=True).start()
     try:
         summary = _run(out, exists, led, sc, pb, text, h, seed, runs, chunk,
                        record_step, ex, progress)
@@ -255,6 +260,18 @@ def run_campaign(
     if figures:
         write_figures(out, summary)
     return summary
+
+
+def _preload_plotting() -> None:
+    """Import matplotlib while the chunks run (the kernel leaves the GIL free), so the
+    figures at the end do not wait for it (about 0.3 s)."""
+    try:
+        import matplotlib
+
+        matplotlib.use("Agg")
+        import matplotlib.pyplot  # noqa: F401
+    except Exception:  # pragma: no cover - write_figures reports any real problem
+        pass
 
 
 def _run(out, exists, led, sc, pb, text, h, seed, runs, chunk, record_step, ex, progress):
@@ -450,7 +467,7 @@ def summarize(out: Path, problem=None) -> dict:
 
     # Everything over time in one pass over the record, one time chunk of the store (all
     # runs) in memory at a time: the store's time chunk is what fits in storage.BLOCK_MEMORY
-    # (the whole record up to about 10^4 runs). Sums run over the runs in run order, so
+    # (the whole record up to about 7000 runs). Sums run over the runs in run order, so
     # every bit of the result is independent of --chunk.
     idx = np.flatnonzero(sel)
     tb = lay.time_chunk
@@ -480,7 +497,7 @@ def summarize(out: Path, problem=None) -> dict:
             a2 += ez[j] * ez[j]
         del ez, ok
         with np.errstate(invalid="ignore"):
-            bands["error_norm"][t0:t1] = _percentile_bands(np.sqrt(e2))
+            en = np.sqrt(e2)
         del e2
         md = rows(np.asarray(grp["mode_t"][:, t0:t1]))
         for i in range(lay.n_modes):
@@ -488,9 +505,14 @@ def summarize(out: Path, problem=None) -> dict:
         nocc[t0:t1] = (md >= 0).sum(axis=0)
         del md
         att = rows(np.asarray(grp["attitude"][:, t0:t1, :]))
-        for j, a in enumerate(lay.axes):
-            bands[f"attitude.{a}"][t0:t1] = _percentile_bands(att[:, :, j])
-        del att
+        # numpy's partition releases the GIL: two series at a time on two threads (1.09 s
+        # -> 0.61 s for four series of 10^4 runs x 1001 times, measured)
+        names = ["error_norm"] + [f"attitude.{a}" for a in lay.axes]
+        series = [en] + [att[:, :, j] for j in range(len(lay.axes))]
+        with ThreadPoolExecutor(2) as pool:
+            for name, b in zip(names, pool.map(_percentile_bands, series), strict=True):
+                bands[name][t0:t1] = b
+        del att, en, series
     with np.errstate(invalid="ignore", divide="ignore"):
         mean = s1 / cnt
         var = (s2 - cnt * mean**2) / (cnt - 1)
@@ -551,7 +573,7 @@ def summarize(out: Path, problem=None) -> dict:
             }
     summary["exact_second_moment"] = ex_cmp
     text = json.dumps(_jsonable(summary), indent=1) + "\n"
-    atomic_write_text(out / "summary.json", text)
+    atomic_write_text(out / "summary.json", text, durable=False)  # derived from the store
     return summary
 
 

@@ -14,7 +14,7 @@ Layout (readable with one ``xarray.open_zarr(DIR / "campaign.zarr")``):
 
 Chunk files. The zarr chunk of every array is one campaign chunk along ``run``; along
 ``time``, as many record times as the summary can hold for all runs at once
-(:attr:`CampaignLayout.time_chunk`: the whole record up to about 10^4 runs), so a campaign
+(:attr:`CampaignLayout.time_chunk`: the whole record up to about 7000 runs), so a campaign
 chunk writes a few files per variable, and the summary reads few, large files (one array
 of all metrics rather than one per metric: 80 small writes per chunk cost 0.24 s, measured).
 
@@ -48,7 +48,7 @@ STORE_NAME = "campaign.zarr"
 LEDGER_NAME = "ledger.json"
 FORMAT = "mjftc-campaign/2"
 #: bytes of record (all runs, one block of times) the summary holds at once
-BLOCK_MEMORY = 448 * 2**20
+BLOCK_MEMORY = 320 * 2**20
 
 # run_metrics leaves that are not per-run quantities or are stored in their own variables
 _SKIP = {"scenario", "seed", "run", "horizon", "control_rate", "settle_band", "diverged",

@@ -137,6 +137,16 @@ class Generator:
         return np.asarray(p0, float) @ scipy.linalg.expm(self.Pi * float(t))
 
     # ------------------------------------------------------------------ sampling
+    def _sampling_tables(self):
+        """(exit rates, cumulative jump-chain rows), computed once per generator matrix
+        (a campaign samples one path per run: recomputing them was half of the sampling)."""
+        key = self.Pi.tobytes()
+        memo = getattr(self, "_tables", None)
+        if memo is None or memo[0] != key:
+            q = self.exit_rates
+            memo = self._tables = (key, q, np.cumsum(self.jump_chain(), axis=1))
+        return memo[1], memo[2]
+
     def sample_path(
         self, rng: np.random.Generator, initial_mode: int, horizon: float
     ) -> ModePath:
@@ -152,9 +162,7 @@ class Generator:
         horizon : float
             Path length in seconds.
         """
-        q = self.exit_rates
-        J = self.jump_chain()
-        cum = np.cumsum(J, axis=1)
+        q, cum = self._sampling_tables()
         times = [0.0]
         modes = [int(initial_mode)]
         t = 0.0
