@@ -1,6 +1,6 @@
-"""Executors of campaign chunks: local worker processes, or a Dask cluster.
+"""Executors of campaign chunks: in this process, local worker processes, or a Dask cluster.
 
-Both expose ``imap_unordered(fn, tasks, key)`` yielding ``(key, result)`` as chunks finish
+All expose ``imap_unordered(fn, tasks, key)`` yielding ``(key, result)`` as chunks finish
 (any order: the caller writes each chunk to its own region and reduces in run order later,
 so completion order never reaches a number), and ``close(cancel)``.
 

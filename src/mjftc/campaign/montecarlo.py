@@ -119,7 +119,7 @@ def chunk_arrays(res, metric_names) -> dict[str, np.ndarray]:
 
 
 def compute_chunk(toml_text, base_dir, h, seed, lo, hi, record_every, metric_names, c):
-    """Simulate runs lo..hi-1 and return their stored arrays (runs in worker processes)."""
+    """Simulate runs lo..hi-1 and return their stored arrays (runs in a worker)."""
     from ..sim.engine import simulate_problem
 
     pb = _problem(toml_text, base_dir, h)
@@ -194,8 +194,8 @@ def run_campaign(
     seed : int, optional
         Overrides ``simulation.seed``; run i uses ``SeedSequence(seed, spawn_key=(i,))``.
     chunk, workers, scheduler
-        Runs per chunk; local worker processes; or a Dask scheduler address (then
-        ``workers`` is ignored).
+        Runs per chunk; local workers (1: a thread of this process; W > 1: W processes);
+        or a Dask scheduler address (then ``workers`` is ignored).
     record_step : float
         Decimation of the stored record and of the metrics' grid, s (rounded to a multiple
         of the control period).
