@@ -264,6 +264,30 @@ def test_sigkill_then_resume_equals_uninterrupted(tmp_path):
     assert np.all(ds["switches"].values >= 0)  # every run written exactly once, none missing
 
 
+@pytest.mark.parametrize("workers", [1, 2])
+def test_ctrl_c_stops_cleanly_keeps_chunks_and_resumes(tmp_path, workers):
+    """SIGINT (Ctrl-C) mid-campaign: one 'interrupted' line, exit 130, no traceback, the
+    committed chunks kept; --resume completes it to the uninterrupted result."""
+    toml = _write(_linear(horizon=1.0), tmp_path / "lin.toml")
+    ref, out = tmp_path / "ref", tmp_path / "int"
+    common = [toml, "--runs", 1000, "--chunk", 10, "--seed", 4, "--workers", workers]
+    p = subprocess.Popen([*MJFTC, "montecarlo", *map(str, common), "--out", str(out)],
+                         stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    t0 = time.monotonic()
+    while p.poll() is None and _completed(out) < 2 and time.monotonic() - t0 < 120:
+        time.sleep(0.002)
+    p.send_signal(signal.SIGINT)
+    _, err = p.communicate(timeout=60)
+    done = _completed(out)
+    assert p.returncode == 130, err
+    assert "Traceback" not in err and "interrupted:" in err, err
+    assert 2 <= done < 100
+    r = _cli(*common, "--out", out, "--resume")
+    assert r.returncode == 0, r.stderr
+    assert _cli(*common, "--out", ref).returncode == 0
+    _stores_equal(ref, out)
+
+
 def test_resume_with_other_scenario_or_seed_is_refused(tmp_path):
     sc = _linear(horizon=0.2)
     out = tmp_path / "mc"
