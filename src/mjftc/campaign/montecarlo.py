@@ -248,6 +248,11 @@ def run_campaign(
         import threading
 
         threading.Thread(target=_preload_plotting, name="mjftc-preload", daemon=True).start()
+    # the cyclic garbage collector need not walk the tens of thousands of long-lived objects
+    # of the imported libraries at every collection (2-3 % of a campaign's CPU, perf)
+    import gc
+
+    gc.freeze()
     try:
         summary = _run(out, exists, led, sc, pb, text, h, seed, runs, chunk,
                        record_step, ex, progress)
@@ -255,6 +260,8 @@ def run_campaign(
         if ex is not None:
             ex.close(cancel=True)
         raise
+    finally:
+        gc.unfreeze()  # a long-lived session (notebook) gets its collector back whole
     if ex is not None:
         ex.close()
     if figures:
