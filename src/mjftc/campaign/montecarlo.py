@@ -30,7 +30,6 @@ from __future__ import annotations
 
 import json
 import math
-import os
 import warnings
 from collections.abc import Callable
 from concurrent.futures import ThreadPoolExecutor
@@ -41,7 +40,7 @@ import tomllib
 
 from ..config import Scenario, dump_scenario, scenario_from_dict, scenario_hash
 from ..errors import UsageError
-from ..io import atomic_write_text
+from ..io import atomic_write_bytes, atomic_write_text
 from . import storage as st
 
 __all__ = ["run_campaign", "compute_chunk", "summarize", "write_figures", "DEFAULT_CHUNK",
@@ -348,8 +347,6 @@ def _percentile_bands(a: np.ndarray) -> np.ndarray:
     nanpercentile otherwise (a diverged run is NaN after its divergence). Both use linear
     interpolation, so they agree wherever both apply.
     """
-    if a.shape[0] == 0:
-        return np.full((a.shape[1], 3), np.nan)
     if np.isfinite(a).all():
         return np.percentile(a, [5, 50, 95], axis=0).T
     with np.errstate(invalid="ignore"), warnings.catch_warnings():
@@ -613,13 +610,14 @@ def write_figures(out: Path, summary: dict) -> list[Path]:
     n = summary["runs_completed"]
     paths = []
 
-    def save(fig, name):
-        p = fig_dir / name
-        tmp = fig_dir / f".{name}.{os.getpid()}.tmp.png"
-        fig.savefig(tmp, dpi=110)
+    def save(fig, name):  # derived from the store, like summary.json: atomic, no fsync
+        import io
+
+        buf = io.BytesIO()
+        fig.savefig(buf, format="png", dpi=110)
         plt.close(fig)
-        os.replace(tmp, p)
-        paths.append(p)
+        atomic_write_bytes(fig_dir / name, buf.getvalue(), durable=False)
+        paths.append(fig_dir / name)
 
     axes = [k[len("attitude."):] for k in B if k.startswith("attitude.")]
     fig, axs = plt.subplots(len(axes), 1, figsize=(7, 2.2 * len(axes) + 0.8), sharex=True,
@@ -630,7 +628,7 @@ def write_figures(out: Path, summary: dict) -> list[Path]:
         ax.plot(t, b[:, 1], lw=1.2, label="median")
         ax.set_ylabel(f"{a} [rad]")
         ax.grid(alpha=0.3)
-        ax.legend(loc="upper right", fontsize=8)
+        ax.legend(loc="best", fontsize=8)
     axs[-1, 0].set_xlabel("time [s]")
     fig.suptitle(f"Attitude over {n} runs: 5-50-95 % percentile bands")
     save(fig, "attitude_bands.png")

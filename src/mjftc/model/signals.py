@@ -207,6 +207,12 @@ class SignalSet:
     params: list[str]
     uses_params: bool
 
+    def content(self) -> tuple:
+        """Everything that fixes the signals' values: the packed programs and channel bounds
+        (a cache key for tables of them)."""
+        bounds = tuple((name, sl.start, sl.stop) for name, sl in sorted(self.channels.items()))
+        return (self.code, self.consts, self.starts, self.cstarts, repr(bounds))
+
     def evaluate(self, channel: str, t, params=None) -> np.ndarray:
         """Values of ``channel`` at times ``t``: array (len(t), dim).
 

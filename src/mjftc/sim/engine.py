@@ -137,10 +137,7 @@ def simulate_problem(
             return (np.ascontiguousarray(s.evaluate("g", tj, prm0)),
                     np.ascontiguousarray(s.evaluate("f", tj, prm0)))
 
-        ch = s.channels
-        tab_g, tab_f = _memo("signals", (s.code, s.consts, s.starts, s.cstarts, ch["g"].start,
-                                         ch["g"].stop, ch["f"].start, ch["f"].stop, prm0, Ts,
-                                         K, S), table)
+        tab_g, tab_f = _memo("signals", (*s.content(), prm0, Ts, K, S), table)
     run_kernel(
         sysm.A, sysm.B, sysm.F, sysm.C,
         Phi, Gu, Ge, Kg, float(g.zeta),
