@@ -8,7 +8,20 @@ import shutil
 import tempfile
 from pathlib import Path
 
-__all__ = ["atomic_write_text", "atomic_write_bytes", "staged_dir"]
+__all__ = ["atomic_write_text", "atomic_write_bytes", "staged_dir", "staging_dir"]
+
+# the process's umask, read once (os.umask can only be read by setting it)
+_UMASK = os.umask(0o22)
+os.umask(_UMASK)
+
+
+def staging_dir(out: Path) -> Path:
+    """A new empty directory beside ``out``, to be renamed onto it, with the permissions
+    of a directory made by mkdir (tempfile's are private, 0700, which the rename would
+    carry over to the user's result)."""
+    tmp = Path(tempfile.mkdtemp(prefix=f".{out.name}.", suffix=".staging", dir=out.parent))
+    os.chmod(tmp, 0o777 & ~_UMASK)
+    return tmp
 
 
 def atomic_write_bytes(path: Path, data: bytes, durable: bool = True) -> None:
@@ -22,6 +35,7 @@ def atomic_write_bytes(path: Path, data: bytes, durable: bool = True) -> None:
     path.parent.mkdir(parents=True, exist_ok=True)
     fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
     try:
+        os.chmod(tmp, 0o666 & ~_UMASK)  # as open() would create it, not tempfile's 0600
         with os.fdopen(fd, "wb") as fh:
             fh.write(data)
             fh.flush()
@@ -48,7 +62,7 @@ def staged_dir(out: Path):
     """
     out = Path(out)
     out.parent.mkdir(parents=True, exist_ok=True)
-    tmp = Path(tempfile.mkdtemp(prefix=f".{out.name}.", suffix=".staging", dir=out.parent))
+    tmp = staging_dir(out)
     try:
         yield tmp
     except BaseException:

@@ -32,14 +32,13 @@ import json
 import math
 import os
 import shutil
-import tempfile
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
 from ..errors import UsageError
-from ..io import atomic_write_text
+from ..io import atomic_write_text, staging_dir
 
 __all__ = ["CampaignLayout", "Ledger", "create_store", "open_ledger", "write_chunk",
            "STORE_NAME", "LEDGER_NAME", "flatten_metrics"]
@@ -208,7 +207,7 @@ def create_store(out: Path, lay: CampaignLayout, attrs: dict, scenario_hash: str
 
     out = Path(out)
     out.parent.mkdir(parents=True, exist_ok=True)
-    tmp = Path(tempfile.mkdtemp(prefix=f".{out.name}.", suffix=".staging", dir=out.parent))
+    tmp = staging_dir(out)
     try:
         g = zarr.open_group(str(tmp / STORE_NAME), mode="w", zarr_format=3)
         g.attrs.update(attrs)
