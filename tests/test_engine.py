@@ -116,3 +116,35 @@ def test_memoised_inputs_follow_changed_gains():
     assert not np.array_equal(before.xhat, after.xhat)
     np.testing.assert_array_equal(after.xhat, ref.xhat)
     np.testing.assert_array_equal(after.x, ref.x)
+
+
+def test_runs_of_the_padded_last_block_equal_runs_alone(paper):
+    """70 runs: the last block of LANES = 16 lanes holds runs 64-69 and 10 padding lanes
+    (copies of run 69, never stored). Each of its runs equals the run simulated alone (a
+    block of one run and 15 copies), bit for bit: alone, a run takes the fused branch of the
+    kernel at every step without a switch of its own; in the batch, its block takes the
+    generic branch whenever any of its lanes switches."""
+    pb = build_problem(paper.model_copy(update={}))
+    many = simulate_problem(pb, seed=4, runs=range(70), record_every=5)
+    assert sum(p.n_switches for p in many.paths[64:]) > 0
+    for q in (64, 67, 69):
+        one = simulate_problem(pb, seed=4, runs=[q], record_every=5)
+        for name in ("x", "xhat", "g", "ghat", "u", "mode", "diverged", "div_step"):
+            np.testing.assert_array_equal(getattr(one, name)[0], getattr(many, name)[q])
+
+
+def test_reused_record_buffers_never_overwrite_a_live_result():
+    """The engine reuses the record buffers of a thread's earlier call only when nothing
+    refers to them: a result (or a view of it) kept by the caller stays as it was."""
+    pb = build_problem(matrices_scenario())
+    first = simulate_problem(pb, seed=1, runs=5)
+    kept = first.x.copy()
+    view = first.xhat[2]
+    kept_view = view.copy()
+    del first
+    second = simulate_problem(pb, seed=2, runs=5)  # same shapes, other runs
+    third = simulate_problem(pb, seed=3, runs=5)
+    assert not np.array_equal(second.x, third.x)
+    np.testing.assert_array_equal(view, kept_view)
+    again = simulate_problem(pb, seed=1, runs=5)
+    np.testing.assert_array_equal(again.x, kept)

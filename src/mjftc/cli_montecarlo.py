@@ -73,7 +73,9 @@ def register(app: typer.Typer) -> None:
             if not started:
                 started.append(True)
                 if scheduler is None and done < total:
-                    compile_notice(runs=2)
+                    from .api import prepare
+
+                    compile_notice(prepare(scenario, seed=seed)[1])
             if bar is not None:
                 bar(done, total)
 

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import sys
+import threading
 from collections.abc import Sequence
 
 import numpy as np
@@ -9,7 +11,7 @@ import numpy as np
 from ..estimation.adaptive import discretize_observer
 from ..model.markov import ModePath
 from ..setup import Problem, mode_path_arrays
-from .kernel import run_kernel
+from .codegen import Structure, is_compiled, kernel_for
 from .result import SimResult
 
 __all__ = ["simulate_problem", "kernel_cached"]
@@ -40,6 +42,31 @@ def _memo(tag: str, parts: tuple, fn):
     return hit
 
 
+_POOL = threading.local()
+#: records up to this size are reused between calls of a thread (campaign chunks)
+POOL_MAX_BYTES = 64 * 2**20
+
+
+def _buffer(name: str, shape: tuple, dtype=np.float64) -> np.ndarray:
+    """np.empty(shape, dtype), or the buffer of the same name and shape from an earlier call
+    of this thread if nothing refers to it any more (its SimResult and every view of it are
+    gone). A campaign's chunks all have the same shape; fresh memory costs page faults and
+    zeroing by the OS on every chunk (clear_page was 4 % of a campaign's CPU, perf). Only
+    buffers up to POOL_MAX_BYTES are kept, one per name: memory held stays bounded."""
+    dt = np.dtype(dtype)
+    pool = _POOL.__dict__.setdefault("buffers", {})
+    a = pool.get(name)
+    # references: the pool's dict, the name a, getrefcount's argument
+    if a is not None and a.shape == shape and a.dtype == dt and sys.getrefcount(a) <= 3:
+        return a
+    a = np.empty(shape, dt)
+    if a.nbytes <= POOL_MAX_BYTES:
+        pool[name] = a
+    else:
+        pool.pop(name, None)
+    return a
+
+
 def entry_kinds(M: np.ndarray) -> np.ndarray:
     """Per entry of the mode stack M (N, a, b): 0 zero in every mode, 1 one value in every
     mode, 2 varying. The kernel skips the zeros and broadcasts the constants."""
@@ -47,27 +74,36 @@ def entry_kinds(M: np.ndarray) -> np.ndarray:
     return np.where(same, np.where(M[0] != 0, 1, 0), 2).astype(np.int8)
 
 
-def _lanes_tag(R: int) -> tuple:
-    """The kernel's last argument: its type selects the compiled variant (one run / batch)."""
-    return (0,) if R == 1 else ()
+def structure(problem: Problem) -> tuple[Structure, list[np.ndarray]]:
+    """What the compiled kernel of ``problem`` depends on (see :mod:`.codegen`), and the
+    entry kinds of its matrices (kernel arguments)."""
+    sysm, so = problem.system, problem.second_order
+    Phi, Gu, Ge, Kg = _observer(problem)
+    s = problem.signals
+    kinds = [entry_kinds(M) for M in (sysm.A, sysm.B, sysm.F, sysm.C, Kg, Phi, Gu, Ge,
+                                      so.A21, so.A22, so.F2, so.B2pinv)]
+    st = Structure.of(
+        n=sysm.n, m=sysm.m, r=sysm.r, p=sysm.C.shape[1], kk=so.k,
+        nsig_f=s.channels["f"].stop - s.channels["f"].start,
+        nsig_g=s.channels["g"].stop - s.channels["g"].start, kinds=kinds)
+    return st, kinds
 
 
-def kernel_cached(runs: int = 1) -> bool:
-    """Whether the kernel variant for a batch of ``runs`` is loaded or in numba's disk cache.
+def _observer(problem: Problem):
+    sysm, g = problem.system, problem.gains
+    Kg = np.einsum("ab,ibp->iap", g.Lambda, g.T)  # Lambda T_i
+    Phi, Gu, Ge = _memo("observer", (sysm.A, sysm.B, sysm.C, sysm.F, g.L, Kg, g.zeta,
+                                     problem.Ts),
+                        lambda: discretize_observer(sysm.A, sysm.B, sysm.C, sysm.F, g.L, Kg,
+                                                    g.zeta, problem.Ts))
+    return Phi, Gu, Ge, Kg
 
-    The kernel is compiled in two variants of the same code (one run; a batch), each once,
-    about a minute on this kind of machine; the CLI says so before it happens.
-    """
-    import numba
 
-    want = numba.typeof(_lanes_tag(runs))
-    if any(sig[-1] == want for sig in run_kernel.signatures):
-        return True
-    try:  # numba's cache index (private API; on any surprise, assume it must compile)
-        overloads = run_kernel._cache._cache_file._load_index()
-        return any(key[0][-1] == want for key in overloads)
-    except Exception:
-        return False
+def kernel_cached(problem: Problem) -> bool:
+    """Whether the kernel of ``problem``'s structure is compiled (loaded or in numba's disk
+    cache). It compiles once per structure and machine, about a minute on this kind of
+    machine; the CLI says so before it happens."""
+    return is_compiled(structure(problem)[0])
 
 
 def simulate_problem(
@@ -110,19 +146,16 @@ def simulate_problem(
     pt, pm, poff = mode_path_arrays(drawn)
     Ts, K = problem.Ts, problem.nsteps
     S = int(problem.scenario.simulation.substeps)
-    Kg = np.einsum("ab,ibp->iap", g.Lambda, g.T)  # Lambda T_i
-    Phi, Gu, Ge = _memo("observer", (sysm.A, sysm.B, sysm.C, sysm.F, g.L, Kg, g.zeta, Ts),
-                        lambda: discretize_observer(sysm.A, sysm.B, sysm.C, sysm.F, g.L, Kg,
-                                                    g.zeta, Ts))
+    Phi, Gu, Ge, Kg = _observer(problem)
     nrec = K // record_every + 1
     # the kernel writes (time, component, run), runs innermost like its lanes; users get
     # (run, time, component) views of the same memory
-    o_mode = np.empty((nrec, R), np.int64)
-    o_x = np.empty((nrec, n, R))
-    o_xh = np.empty((nrec, n, R))
-    o_g = np.empty((nrec, r, R))
-    o_gh = np.empty((nrec, r, R))
-    o_u = np.empty((nrec, m, R))
+    o_mode = _buffer("mode", (nrec, R), np.int64)
+    o_x = _buffer("x", (nrec, n, R))
+    o_xh = _buffer("xhat", (nrec, n, R))
+    o_g = _buffer("g", (nrec, r, R))
+    o_gh = _buffer("ghat", (nrec, r, R))
+    o_u = _buffer("u", (nrec, m, R))
     status = np.empty(R, np.int64)
     dstep = np.empty(R, np.int64)
     dstate = np.empty(R, np.int64)
@@ -138,6 +171,8 @@ def simulate_problem(
                     np.ascontiguousarray(s.evaluate("f", tj, prm0)))
 
         tab_g, tab_f = _memo("signals", (*s.content(), prm0, Ts, K, S), table)
+    st, kinds = structure(problem)
+    run_kernel = kernel_for(st)
     run_kernel(
         sysm.A, sysm.B, sysm.F, sysm.C,
         Phi, Gu, Ge, Kg, float(g.zeta),
@@ -148,9 +183,7 @@ def simulate_problem(
         pt, pm, poff, np.ascontiguousarray(x0), xh0, gh0,
         Ts, K, S, int(record_every), float(problem.scenario.simulation.divergence_bound),
         o_mode, o_x, o_xh, o_g, o_gh, o_u, status, dstep, dstate,
-        *(entry_kinds(M) for M in (sysm.A, sysm.B, sysm.F, sysm.C, Kg, Phi, Gu, Ge,
-                                   so.A21, so.A22, so.F2, so.B2pinv)),
-        _lanes_tag(R),
+        *kinds,
     )
     t = np.arange(nrec) * record_every * Ts
     return SimResult(

@@ -1,0 +1,427 @@
+# ruff: noqa: F401, F821, F841
+"""Template of the closed-loop kernel; :mod:`mjftc.sim.codegen` completes it for one structure.
+
+This file is text, never imported: the generator replaces each ``#@NAME`` line with code
+written for the structure of the problem (its dimensions and which matrix entries are zero,
+equal in every mode, or mode-dependent), and the header with constants (the rows of the
+work arrays). Everything else is the same for every structure.
+
+Why generated. Per lane and control step the loop does a few hundred multiply-adds with
+sparse, mostly constant matrices. Written generically, each multiply-add is its own lane
+loop through memory (load, multiply, add, store), which left the kernel at about 110 ns per
+lane-step, most of it moving data. Generated, the hot parts (measurement and FAFE estimate,
+control law, observer update, RK4 on the regular grid) are each one loop over the lanes with
+the whole computation in registers, the zero entries absent and the constants hoisted.
+
+Layout. Every per-lane quantity of a block is a row of one work array ``W`` (rows of ``L``
+lanes), and every lane-major copy of a mode-dependent matrix a row of ``ML``: with ``L`` a
+compile-time constant, LLVM proves the rows disjoint and vectorises the fused loops across
+lanes without run-time alias checks. The last block is padded with copies of the last run
+(never stored); a single run is a block of one run and ``LANES - 1`` copies.
+
+Bits. Every sum is formed in the order of the generic loops it replaces (zero, then the
+terms in index order), no fast-math, so a lane's trajectory does not depend on the block,
+the chunking, the thread count or whether its block took the fused or the generic branch
+(the generic branch handles blocks with a lane switching mode inside the interval, or
+per-run signals).
+
+One control interval [t_k, t_k + Ts] (the flight computer's cycle):
+
+1. sample e_y = y_k - C_i xhat_k = C_i (x(t_k) - xhat_k) (mode i = r(t_k) is known);
+2. control u_k from (xhat_k, ghat_k) by the law of :mod:`mjftc.control.laws`, held (ZOH)
+   (ghat_k = eta_k + zeta K_i e_y,k, the FAFE law (28) in integrated form);
+3. observer (26) with (28), state z = [xhat; eta]: exact model propagation with u + f and
+   the innovation held (see :mod:`mjftc.estimation.adaptive`):
+   z_{k+1} = Phi_i z_k + Gu_i (u_k + f_k) + Ge_i e_y,k;
+4. plant (17) by RK4, ``S`` steps per segment, the interval split at each mode switch so the
+   plant switches at the exact sampled instant.
+
+The known f used by controller and observer is its Simpson average over the coming interval.
+"""
+
+import math
+
+import numba
+import numpy as np
+from numba import prange
+
+from mjftc.model.signals import STACK
+from mjftc.sim.kernel import (
+    _TINY,
+    LANES,
+    LAW_NFTSM,
+    LAW_NTSM,
+    LAW_PD,
+    LAW_SMC,
+    _advance,
+    _eval_signals,
+    _load_lane,
+    _madd,
+    _opts,
+    _spow,
+)
+
+#@HEADER
+
+
+@numba.njit(**_opts)
+def _block(
+    b, forced,
+    # plant (17)
+    A, B, F, C,
+    # observer (26), (28): z = [xhat; eta] discretised; K = Lambda T_i
+    Phi, Gu, Ge, K, zeta,
+    # controller, second-order form (29)
+    law, A21, A22, B2pinv, F2, xd, k1inv, k2, k2inv, pq, gam, eps, chi, eta, phi, z2floor,
+    c_smc, kp, kd,
+    # signals: compiled programs, channel slices, per-run parameters (P, R), and, when no
+    # signal depends on a per-run parameter, their table on the half-step grid j * Ts/(2S):
+    # tab_g (2 S (K + 1) + 1, r), tab_f (2 S (K + 1) + 1, m)
+    code, consts, starts, cstarts, g0, g1, f0, f1, params, per_run_signals, tab_g, tab_f,
+    # mode paths, ragged: times/modes of run r are [off[r], off[r+1])
+    path_t, path_m, path_off,
+    # initial conditions (n, R), (n, R), (r, R): eta_0 = ghat_0 (e_y(0) term added at k = 0)
+    x0, xhat0, ghat0,
+    # time grid
+    Ts, nsteps, S, rec_every, bound,
+    # outputs, (nrec, R) and (nrec, dim, R); the engine hands out (R, nrec, dim) views
+    o_mode, o_x, o_xhat, o_g, o_ghat, o_u, status, div_step, div_state,
+    # kind of each matrix entry over the modes (int8): 0 zero in every mode, 1 the same value
+    # in every mode, 2 varying (see kernel._madd): A, B, F, C, K, Phi, Gu, Ge, A21, A22, F2, B2+
+    kA, kB, kF, kC, kK, kPhi, kGu, kGe, kA21, kA22, kF2, kB2,
+):
+    """Block b of the batch: lanes b L .. b L + L - 1, every control step."""
+    n = A.shape[1]
+    m = B.shape[2]
+    r = F.shape[2]
+    p = C.shape[1]
+    kk = A21.shape[1]
+    nz = n + r
+    R = x0.shape[1]
+    L = LANES
+    nsig_g = g1 - g0
+    nsig_f = f1 - f0
+    lo = b * L
+    nv = min(L, R - lo)  # lanes holding runs; the others repeat run R - 1, never stored
+    nl = L
+    #@HOIST
+    stack = np.empty(STACK)
+    W = np.zeros(NROWS * L)
+    W2 = W.reshape((NROWS, L))
+    x = W2[O_X:O_X + n]
+    xh = W2[O_XH:O_XH + n]
+    gh = W2[O_GH:O_GH + r]
+    etah = W2[O_ETAH:O_ETAH + r]
+    u = W2[O_U:O_U + m]
+    fk = W2[O_FK:O_FK + m]
+    gk = W2[O_GK:O_GK + r]
+    acc = W2[O_ACC]
+    nxt = W2[O_NXT]  # time of the lane's next switch (inf: none)
+    tc = W2[O_TC]
+    te = W2[O_TE]
+    h = W2[O_H]
+    bu = W2[O_BU:O_BU + n]  # B_i u, constant over the interval
+    xs = W2[O_XS:O_XS + nz]
+    kst = W[O_KST * L:(O_KST + 4 * n) * L].reshape((4, n, L))
+    frc = W[O_FRC * L:(O_FRC + 3 * n) * L].reshape((3, n, L))  # B (u + f) + F g
+    mode = np.empty(L, np.int64)
+    ptr = np.empty(L, np.int64)
+    pend = np.empty(L, np.int64)  # end of the lane's path in path_t
+    alive = np.ones(L, np.bool_)
+    okv = np.empty(L, np.bool_)
+    sg = np.empty((1, max(nsig_g, 1)))
+    sf = np.empty((1, max(nsig_f, 1)))
+    sf3 = np.empty((3, max(nsig_f, 1)))
+    # lane-major copies of the mode-dependent matrices (refreshed when a lane switches):
+    # unit-stride loads across lanes instead of gathers A[mode[q], i, j]
+    lmode = np.full(L, -1, np.int64)
+    ML = np.zeros(NML * L)
+    Al = ML[M_A * L:(M_A + n * n) * L].reshape((n, n, L))
+    Bl = ML[M_B * L:(M_B + n * m) * L].reshape((n, m, L))
+    Fl = ML[M_F * L:(M_F + n * r) * L].reshape((n, r, L))
+    Cl = ML[M_C * L:(M_C + p * n) * L].reshape((p, n, L))
+    Kl = ML[M_K * L:(M_K + r * p) * L].reshape((r, p, L))
+    Phl = ML[M_PHI * L:(M_PHI + nz * nz) * L].reshape((nz, nz, L))
+    Gul = ML[M_GU * L:(M_GU + nz * m) * L].reshape((nz, m, L))
+    Gel = ML[M_GE * L:(M_GE + nz * p) * L].reshape((nz, p, L))
+    A21l = ML[M_A21 * L:(M_A21 + kk * kk) * L].reshape((kk, kk, L))
+    A22l = ML[M_A22 * L:(M_A22 + kk * kk) * L].reshape((kk, kk, L))
+    F2l = ML[M_F2 * L:(M_F2 + kk * r) * L].reshape((kk, r, L))
+    B2l = ML[M_B2 * L:(M_B2 + m * kk) * L].reshape((m, kk, L))
+    for q in range(nl):
+        rr = min(lo + q, R - 1)
+        for i in range(n):
+            x[i, q] = x0[i, rr]
+            xh[i, q] = xhat0[i, rr]
+        for i in range(r):
+            etah[i, q] = ghat0[i, rr]
+        mode[q] = path_m[path_off[rr]]
+        ptr[q] = path_off[rr] + 1
+        pend[q] = path_off[rr + 1]
+        nxt[q] = path_t[ptr[q]] if ptr[q] < pend[q] else math.inf
+        _load_lane(q, mode[q], A, B, F, C, K, Phi, Gu, Ge, A21, A22, F2, B2pinv,
+                   Al, Bl, Fl, Cl, Kl, Phl, Gul, Gel, A21l, A22l, F2l, B2l)
+        lmode[q] = mode[q]
+    for q in range(nv):
+        status[lo + q] = 0
+        div_step[lo + q] = -1
+        div_state[lo + q] = -1
+    ndead = 0
+    rec = 0
+    # a lane's matrices are reloaded wherever its mode changes (the switch handling
+    # below), so the loop never scans the lanes for a stale copy
+    for k in range(nsteps + 1):
+        t = k * Ts
+        # ---- signals: g(t_k) for the record; f averaged over the coming interval
+        if per_run_signals:
+            for q in range(nl):
+                prm = params[:, min(lo + q, R - 1)]
+                _eval_signals(code, consts, starts, cstarts, g0, g1, t, prm, sg, 0, stack)
+                _eval_signals(code, consts, starts, cstarts, f0, f1, t, prm, sf3, 0, stack)
+                _eval_signals(code, consts, starts, cstarts, f0, f1, t + 0.5 * Ts, prm,
+                              sf3, 1, stack)
+                _eval_signals(code, consts, starts, cstarts, f0, f1, t + Ts, prm, sf3, 2,
+                              stack)
+                for c in range(nsig_g):
+                    gk[c, q] = sg[0, c]
+                for c in range(nsig_f):
+                    fk[c, q] = (sf3[0, c] + 4.0 * sf3[1, c] + sf3[2, c]) / 6.0
+        else:
+            base = 2 * S * k
+            for c in range(nsig_g):
+                v = tab_g[base, c]
+                for q in range(nl):
+                    gk[c, q] = v
+            for c in range(nsig_f):
+                v = (tab_f[base, c] + 4.0 * tab_f[base + S, c]
+                     + tab_f[base + 2 * S, c]) / 6.0
+                for q in range(nl):
+                    fk[c, q] = v
+        # ---- 1. output error e_y = C_i (x - xhat) and ghat_k = eta_k + zeta K_i e_y,k
+        # (eq. (28) integrated; at k = 0 eta_0 is set so that ghat_0 is the given value);
+        # the control law's errors z1, z1', z2
+        kz = k == 0
+        #@MEASURE
+        # ---- 2. control law: desired acceleration per axis, then the input
+        #@CONTROL
+        # ---- record, (time, component, run): a block writes whole rows of lanes
+        if k % rec_every == 0:
+            for q in range(nv):
+                o_mode[rec, lo + q] = mode[q]
+            for i in range(n):
+                for q in range(nv):
+                    o_x[rec, i, lo + q] = x[i, q]
+                for q in range(nv):
+                    o_xhat[rec, i, lo + q] = xh[i, q]
+            for i in range(r):
+                for q in range(nv):
+                    o_g[rec, i, lo + q] = gk[i, q]
+                for q in range(nv):
+                    o_ghat[rec, i, lo + q] = gh[i, q]
+            for i in range(m):
+                for q in range(nv):
+                    o_u[rec, i, lo + q] = u[i, q]
+            rec += 1
+        if k == nsteps:
+            break
+        # ---- 3. observer update: z = [xhat; eta], exact model, held u + f and e_y
+        #@OBSERVER
+        # ---- 4. plant over [t, t + Ts], split at switches
+        tend = (k + 1) * Ts
+        for q in range(nl):
+            tc[q] = t
+        while True:
+            # a lane takes its switches when it reaches them (rare: one vectorised count,
+            # then a branch per lane only if some lane has one); the segment ends are then
+            # computed for all lanes at once
+            nsw = 0
+            for q in range(nl):
+                nsw += 1 if nxt[q] <= tc[q] else 0
+            for q in range(nl if nsw else 0):
+                if nxt[q] <= tc[q]:
+                    _advance(q, tc[q], mode, ptr, path_t, path_m, pend[q])
+                    nxt[q] = path_t[ptr[q]] if ptr[q] < pend[q] else math.inf
+                    if lmode[q] != mode[q]:
+                        _load_lane(q, mode[q], A, B, F, C, K, Phi, Gu, Ge, A21, A22, F2,
+                                   B2pinv, Al, Bl, Fl, Cl, Kl, Phl, Gul, Gel, A21l, A22l,
+                                   F2l, B2l)
+                        lmode[q] = mode[q]
+            nbusy = 0
+            nreg = 0
+            for q in range(nl):
+                tq = min(nxt[q], tend)
+                te[q] = tq
+                h[q] = (tq - tc[q]) / S
+                nbusy += 1 if tq > tc[q] else 0
+                nreg += 1 if (tc[q] == t) & (tq == tend) else 0
+            if nbusy == 0:
+                break
+            if (not per_run_signals) and nreg == nl:
+                # every lane on the regular grid (no switch inside, shared signals): the
+                # forcing from the signal table, the whole RK4 in one loop over the lanes
+                #@PLANT
+                for q in range(nl):
+                    tc[q] = te[q]
+                continue
+            for i in range(n):
+                for q in range(nl):
+                    acc[q] = 0.0
+                for j in range(m):
+                    _madd(acc, kB[i, j], B, Bl, i, j, u, j, nl)
+                for q in range(nl):
+                    bu[i, q] = acc[q]
+            for st in range(S):
+                # forcing at the three stage times of this sub-step: B_i f(t_s) + F_i g(t_s)
+                # is summed in the same order on every path (zero, then the B terms, then
+                # the F terms), so a lane's forcing has the same bits in either branch
+                for q in range(nl):
+                    md = mode[q]
+                    regular = ((not per_run_signals) and tc[q] == t and te[q] == tend)
+                    prm = params[:, min(lo + q, R - 1)]
+                    for sidx in range(3):
+                        if h[q] == 0.0:
+                            for i in range(n):
+                                frc[sidx, i, q] = 0.0
+                            continue
+                        if regular:
+                            jt = 2 * S * k + 2 * st + sidx
+                            for i in range(n):
+                                if not forced[i]:
+                                    frc[sidx, i, q] = bu[i, q] + 0.0
+                                    continue
+                                v = 0.0
+                                for c in range(nsig_f):
+                                    if kB[i, c]:
+                                        v += B[md, i, c] * tab_f[jt, c]
+                                for c in range(nsig_g):
+                                    if kF[i, c]:
+                                        v += F[md, i, c] * tab_g[jt, c]
+                                frc[sidx, i, q] = bu[i, q] + v
+                            continue
+                        ts_ = tc[q] + (st + 0.5 * sidx) * h[q]
+                        _eval_signals(code, consts, starts, cstarts, g0, g1, ts_, prm,
+                                      sg, 0, stack)
+                        _eval_signals(code, consts, starts, cstarts, f0, f1, ts_, prm,
+                                      sf, 0, stack)
+                        for i in range(n):
+                            v = bu[i, q]
+                            for j2 in range(nsig_f):
+                                v += B[md, i, j2] * sf[0, j2]
+                            for j2 in range(nsig_g):
+                                v += F[md, i, j2] * sg[0, j2]
+                            frc[sidx, i, q] = v
+                # RK4 stages: k1 at x, k2 and k3 at the midpoint, k4 at the end
+                for stage in range(4):
+                    sidx = 0 if stage == 0 else (1 if stage < 3 else 2)
+                    if stage > 0:
+                        cstep = 0.5 if stage < 3 else 1.0
+                        for i in range(n):
+                            for q in range(nl):
+                                xs[i, q] = x[i, q] + cstep * h[q] * kst[stage - 1, i, q]
+                    src = x if stage == 0 else xs
+                    for i in range(n):
+                        ks = kst[stage, i]  # the stage derivative is its own accumulator
+                        for q in range(nl):
+                            ks[q] = frc[sidx, i, q]
+                        for j in range(n):
+                            _madd(ks, kA[i, j], A, Al, i, j, src, j, nl)
+                for i in range(n):
+                    for q in range(nl):
+                        x[i, q] += (h[q] / 6.0) * (kst[0, i, q] + 2.0 * kst[1, i, q]
+                                                   + 2.0 * kst[2, i, q] + kst[3, i, q])
+            for q in range(nl):
+                tc[q] = te[q]
+        # a switch exactly at t_{k+1} holds from t_{k+1} on (right-continuous path)
+        nsw = 0
+        for q in range(nl):
+            nsw += 1 if nxt[q] <= tend else 0
+        for q in range(nl if nsw else 0):
+            if nxt[q] <= tend:
+                _advance(q, tend, mode, ptr, path_t, path_m, pend[q])
+                nxt[q] = path_t[ptr[q]] if ptr[q] < pend[q] else math.inf
+                if lmode[q] != mode[q]:
+                    _load_lane(q, mode[q], A, B, F, C, K, Phi, Gu, Ge, A21, A22, F2,
+                               B2pinv, Al, Bl, Fl, Cl, Kl, Phl, Gul, Gel, A21l, A22l,
+                               F2l, B2l)
+                    lmode[q] = mode[q]
+        # ---- divergence: non-finite or beyond the bound stops the lane
+        #@DIVERGE
+        for q in range(nl if nbad else 0):
+            if not okv[q] and alive[q]:
+                bad = -1
+                for i in range(n):
+                    if not (abs(x[i, q]) <= bound and abs(xh[i, q]) <= bound):
+                        bad = i
+                        break
+                if bad < 0:
+                    for i in range(r):
+                        if not abs(etah[i, q]) <= bound:
+                            bad = n + i
+                            break
+                alive[q] = False
+                ndead += 1
+                if q < nv:
+                    status[lo + q] = 1
+                    div_step[lo + q] = k + 1
+                    div_state[lo + q] = bad
+        for q in range(nl if ndead else 0):
+            if not alive[q]:
+                for i in range(n):
+                    x[i, q] = 0.0
+                    xh[i, q] = 0.0
+                for i in range(r):
+                    etah[i, q] = 0.0
+
+
+@numba.njit(parallel=True, **_opts)
+def run_kernel(
+    # plant (17)
+    A, B, F, C,
+    # observer (26), (28): z = [xhat; eta] discretised; K = Lambda T_i
+    Phi, Gu, Ge, K, zeta,
+    # controller, second-order form (29)
+    law, A21, A22, B2pinv, F2, xd, k1inv, k2, k2inv, pq, gam, eps, chi, eta, phi, z2floor,
+    c_smc, kp, kd,
+    # signals: compiled programs, channel slices, per-run parameters (P, R), and, when no
+    # signal depends on a per-run parameter, their table on the half-step grid j * Ts/(2S):
+    # tab_g (2 S (K + 1) + 1, r), tab_f (2 S (K + 1) + 1, m)
+    code, consts, starts, cstarts, g0, g1, f0, f1, params, per_run_signals, tab_g, tab_f,
+    # mode paths, ragged: times/modes of run r are [off[r], off[r+1])
+    path_t, path_m, path_off,
+    # initial conditions (n, R), (n, R), (r, R): eta_0 = ghat_0 (e_y(0) term added at k = 0)
+    x0, xhat0, ghat0,
+    # time grid
+    Ts, nsteps, S, rec_every, bound,
+    # outputs, (nrec, R) and (nrec, dim, R); the engine hands out (R, nrec, dim) views
+    o_mode, o_x, o_xhat, o_g, o_ghat, o_u, status, div_step, div_state,
+    # kind of each matrix entry over the modes (int8): 0 zero in every mode, 1 the same value
+    # in every mode, 2 varying (see kernel._madd): A, B, F, C, K, Phi, Gu, Ge, A21, A22, F2, B2+
+    kA, kB, kF, kC, kK, kPhi, kGu, kGe, kA21, kA22, kF2, kB2,
+):
+    n = A.shape[1]
+    m = B.shape[2]
+    r = F.shape[2]
+    p = C.shape[1]
+    kk = A21.shape[1]
+    nz = n + r
+    R = x0.shape[1]
+    # lanes per block, a compile-time constant
+    L = LANES
+    nblocks = (R + L - 1) // L
+    nsig_g = g1 - g0
+    nsig_f = f1 - f0
+    forced = np.zeros(n, np.bool_)  # rows of B f + F g with some entry
+    for i in range(n):
+        for c in range(nsig_f):
+            forced[i] |= kB[i, c] != 0
+        for c in range(nsig_g):
+            forced[i] |= kF[i, c] != 0
+    for b in prange(nblocks):
+        # one call per block: the compiler's parallel passes see a small loop, and the
+        # block's code is compiled once as an ordinary function
+        _block(b, forced, A, B, F, C, Phi, Gu, Ge, K, zeta, law, A21, A22, B2pinv, F2, xd, k1inv,
+               k2, k2inv, pq, gam, eps, chi, eta, phi, z2floor, c_smc, kp, kd, code, consts,
+               starts, cstarts, g0, g1, f0, f1, params, per_run_signals, tab_g, tab_f, path_t,
+               path_m, path_off, x0, xhat0, ghat0, Ts, nsteps, S, rec_every, bound, o_mode, o_x,
+               o_xhat, o_g, o_ghat, o_u, status, div_step, div_state, kA, kB, kF, kC, kK, kPhi,
+               kGu, kGe, kA21, kA22, kF2, kB2)
