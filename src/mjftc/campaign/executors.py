@@ -41,32 +41,52 @@ def _init_worker(threads: int) -> None:
 
 
 class InProcessExecutor:
-    """One worker in the calling process: chunks run in a background thread (the compiled
-    kernel releases the GIL and uses every core), one chunk ahead of the caller, so writing
-    chunk c overlaps computing chunk c + 1. No process start-up, kernel-cache load or
-    pickling: for a single machine this is the fast path (``--workers 1``, the default)."""
+    """Chunks in threads of the calling process, one per core, each running the compiled
+    kernel on one core (it releases the GIL). While one thread is in the kernel, the other
+    thread's Python work (drawing the runs, the chunk's metrics) and the caller's writes use
+    the second core, so the machine stays busy; with the kernel on both cores those parts
+    ran alone. No process start-up, kernel-cache load or pickling: for a single machine this
+    is the fast path (``--workers 1``, the default)."""
 
-    def __init__(self):
+    def __init__(self, threads: int | None = None):
         from concurrent.futures import ThreadPoolExecutor
 
-        self.pool = ThreadPoolExecutor(1, thread_name_prefix="mjftc-chunk")
-        self.description = f"in-process worker x {available_cores()} thread(s)"
+        self.threads = threads or available_cores()
+        self.pool = ThreadPoolExecutor(self.threads, thread_name_prefix="mjftc-chunk",
+                                       initializer=_one_numba_thread)
+        self.description = f"in-process worker, {self.threads} chunk thread(s) x 1 thread"
 
     def imap_unordered(self, fn: Callable, tasks: Iterable[tuple], key: Callable):
+        from concurrent.futures import FIRST_COMPLETED, wait
+
         tasks = iter(tasks)
-        ahead = []
-        for args in tasks:
-            ahead.append((self.pool.submit(fn, *args), key(args)))
-            if len(ahead) > 1:
-                f, k = ahead.pop(0)
+        inflight = {}
+        limit = self.threads + 1  # one queued chunk per pool: memory bounded, no idle thread
+
+        def fill():
+            for args in tasks:
+                inflight[self.pool.submit(fn, *args)] = key(args)
+                if len(inflight) >= limit:
+                    break
+
+        fill()
+        while inflight:
+            done, _ = wait(list(inflight), return_when=FIRST_COMPLETED)
+            for f in sorted(done, key=lambda f: inflight[f]):
+                k = inflight.pop(f)
                 yield k, f.result()
-        for f, k in ahead:
-            yield k, f.result()
+            fill()
 
     def close(self, cancel: bool = False) -> None:
         # a running chunk cannot be interrupted inside the kernel; it finishes (a fraction
         # of a second) and is discarded, queued ones are cancelled
         self.pool.shutdown(wait=not cancel, cancel_futures=cancel)
+
+
+def _one_numba_thread() -> None:
+    import numba
+
+    numba.set_num_threads(1)  # per thread: this chunk thread's parallel regions use 1 thread
 
 
 class LocalExecutor:
