@@ -44,10 +44,10 @@ def campaign(N: int, workers: int, repeats: int = 1) -> dict:
 
 
 def phases(N: int = 10_000) -> dict:
-    """Where a campaign's wall time goes: run_campaign in this process (one worker, the
-    in-process executor), with wall-clock timers around its parts. The kernel and the
-    chunk's metrics run in the worker thread, concurrently with the writes of the main
-    thread, so the parts add up to more than the wall time."""
+    """Where a campaign's wall time goes: run_campaign in this process (the in-process
+    executor: one chunk thread per core), with wall-clock timers around its parts. The
+    chunks run in two threads, concurrently with the writes of the main thread, so the parts
+    add up to more than the wall time (the chunk parts are summed over both threads)."""
     import collections
 
     import mjftc.campaign.montecarlo as M
@@ -68,12 +68,24 @@ def phases(N: int = 10_000) -> dict:
         setattr(mod, name, w)
         return mod, name, f
 
-    saved = [timed(M, "compute_chunk", "chunk in the worker thread (all)"),
-             timed(E, "run_kernel", "  of which the compiled kernel"),
+    def kernel_timed(st, _kf=E.kernel_for):
+        k = _kf(st)
+
+        def w(*a):
+            t0 = time.perf_counter()
+            try:
+                return k(*a)
+            finally:
+                acc["  of which the compiled kernel"] += time.perf_counter() - t0
+        return w
+
+    saved = [timed(M, "compute_chunk", "chunks, summed over the chunk threads (all)"),
+             (E, "kernel_for", E.kernel_for),
              timed(M, "chunk_arrays", "  of which the chunk's metrics and norms"),
              timed(st, "write_chunk", "store writes (main thread)"),
              timed(M, "summarize", "summary.json"),
              timed(M, "write_figures", "figures")]
+    E.kernel_for = kernel_timed
     out = Path(tempfile.mkdtemp(prefix="bench_ph_")) / "mc"
     t0 = time.perf_counter()
     M.run_campaign("paper", out, runs=N, workers=1)
