@@ -271,8 +271,12 @@ def test_ctrl_c_stops_cleanly_keeps_chunks_and_resumes(tmp_path, workers):
     toml = _write(_linear(horizon=1.0), tmp_path / "lin.toml")
     ref, out = tmp_path / "ref", tmp_path / "int"
     common = [toml, "--runs", 1000, "--chunk", 10, "--seed", 4, "--workers", workers]
+    # the child must start with Ctrl-C at its default: a test run launched in the background
+    # of a non-interactive shell ignores SIGINT, and a process started ignoring it rightly
+    # keeps ignoring it (that is how nohup and '&' work)
     p = subprocess.Popen([*MJFTC, "montecarlo", *map(str, common), "--out", str(out)],
-                         stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+                         stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                         preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
     t0 = time.monotonic()
     while p.poll() is None and _completed(out) < 2 and time.monotonic() - t0 < 120:
         time.sleep(0.002)

@@ -398,6 +398,21 @@ def _path(st: Structure) -> Path:
     return kernel_cache_dir() / f"mjftc_kernel_{st.key}.py"
 
 
+def _fallback(path: Path) -> Path:
+    """Where the kernel goes when the cache directory is not writable: a private directory
+    of this user under the system's temporary directory."""
+    return Path(tempfile.gettempdir()) / f"mjftc-kernels-{os.getuid()}" / path.name
+
+
+def _write(path: Path, text: str) -> None:
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(prefix=".kernel.", suffix=".py", dir=path.parent)
+    with os.fdopen(fd, "w") as fh:
+        fh.write(text)
+    os.chmod(tmp, 0o644)
+    os.replace(tmp, path)  # the same content from any racing process: atomic either way
+
+
 def kernel_for(st: Structure):
     """The compiled kernel (numba dispatcher) for structure ``st``: written, imported and
     compiled on first use, from numba's cache afterwards."""
@@ -407,12 +422,12 @@ def kernel_for(st: Structure):
         return hit
     path = _path(st)
     if not path.exists():
-        path.parent.mkdir(parents=True, exist_ok=True)
-        fd, tmp = tempfile.mkstemp(prefix=".kernel.", suffix=".py", dir=path.parent)
-        with os.fdopen(fd, "w") as fh:
-            fh.write(kernel_source(st))
-        os.chmod(tmp, 0o644)
-        os.replace(tmp, path)  # same content from any racing process: atomic either way
+        try:
+            _write(path, kernel_source(st))
+        except OSError:  # an unwritable cache directory
+            path = _fallback(path)
+            if not path.exists():
+                _write(path, kernel_source(st))
     name = f"mjftc_kernel_{key}"
     spec = importlib.util.spec_from_file_location(name, path)
     mod = importlib.util.module_from_spec(spec)
@@ -426,7 +441,7 @@ def is_compiled(st: Structure) -> bool:
     """Whether the kernel of ``st`` is loaded or in numba's disk cache (numba's private
     cache index; on any surprise, False: the caller only prints a note)."""
     try:
-        if not _path(st).exists():
+        if not (_path(st).exists() or _fallback(_path(st)).exists()):
             return False
         k = kernel_for(st)
         return bool(k.signatures) or bool(k._cache._cache_file._load_index())

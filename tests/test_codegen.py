@@ -1,0 +1,44 @@
+"""The kernel generator: where the generated code goes, and what it depends on."""
+
+import numpy as np
+from conftest import matrices_scenario
+
+from mjftc.setup import build_problem
+from mjftc.sim import codegen
+from mjftc.sim.engine import structure
+
+
+def test_structure_ignores_values_but_not_zero_patterns():
+    """New gains or plant values with the same zero pattern reuse the compiled kernel; a
+    changed pattern (an entry that becomes mode-dependent) gets its own."""
+    pb = build_problem(matrices_scenario())
+    st, _ = structure(pb)
+    sc = matrices_scenario(controller={"law": "pd", "kp": 4.0, "kd": 3.0})
+    assert structure(build_problem(sc))[0] == st  # the law is a run-time argument
+    sc2 = matrices_scenario()
+    sc2.plant.B = [(np.asarray(b, float) * 1.5).tolist() for b in sc2.plant.B]  # values only
+    assert structure(build_problem(sc2))[0] == st
+    sc3 = matrices_scenario()
+    sc3.plant.B = [sc3.plant.B[0], sc3.plant.B[0]]  # B now equal in both modes
+    assert structure(build_problem(sc3))[0] != st
+
+
+def test_unwritable_cache_dir_falls_back_to_a_private_temporary_one(tmp_path, monkeypatch):
+    """(Simulated: the suite may run as root, who can write anywhere.)"""
+    monkeypatch.setenv("MJFTC_KERNEL_CACHE", str(tmp_path / "ro"))
+    real = codegen._write
+
+    def write(path, text):
+        if str(path).startswith(str(tmp_path / "ro")):
+            raise PermissionError(13, "Permission denied", str(path))
+        real(path, text)
+
+    monkeypatch.setattr(codegen, "_write", write)
+    st, _ = structure(build_problem(matrices_scenario()))
+    path = codegen._path(st)
+    codegen._LOADED.pop(st.key, None)
+    k = codegen.kernel_for(st)  # imported, not yet compiled (numba compiles on first call)
+    assert not path.exists()
+    assert codegen._fallback(path).exists()
+    assert k.py_func.__code__.co_filename == str(codegen._fallback(path))
+    codegen._LOADED.pop(st.key, None)  # later tests load the kernel from the real cache
