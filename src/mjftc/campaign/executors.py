@@ -40,6 +40,29 @@ def _init_worker(threads: int) -> None:
     numba.set_num_threads(max(1, min(threads, numba.config.NUMBA_NUM_THREADS)))
 
 
+def _bounded_imap(pool, fn: Callable, tasks: Iterable[tuple], key: Callable, limit: int):
+    """(key, result) of fn(*args) for every task as they finish, at most ``limit`` submitted
+    to ``pool`` at a time: memory does not grow with the number of chunks."""
+    from concurrent.futures import FIRST_COMPLETED, wait
+
+    tasks = iter(tasks)
+    inflight = {}
+
+    def fill():
+        for args in tasks:
+            inflight[pool.submit(fn, *args)] = key(args)
+            if len(inflight) >= limit:
+                break
+
+    fill()
+    while inflight:
+        done, _ = wait(list(inflight), return_when=FIRST_COMPLETED)
+        for f in done:
+            k = inflight.pop(f)
+            yield k, f.result()
+        fill()
+
+
 class InProcessExecutor:
     """Chunks in threads of the calling process, one per core, each running the compiled
     kernel on one core (it releases the GIL). While one thread is in the kernel, the other
@@ -57,25 +80,8 @@ class InProcessExecutor:
         self.description = f"in-process worker, {self.threads} chunk thread(s) x 1 thread"
 
     def imap_unordered(self, fn: Callable, tasks: Iterable[tuple], key: Callable):
-        from concurrent.futures import FIRST_COMPLETED, wait
-
-        tasks = iter(tasks)
-        inflight = {}
-        limit = self.threads + 1  # one queued chunk per pool: memory bounded, no idle thread
-
-        def fill():
-            for args in tasks:
-                inflight[self.pool.submit(fn, *args)] = key(args)
-                if len(inflight) >= limit:
-                    break
-
-        fill()
-        while inflight:
-            done, _ = wait(list(inflight), return_when=FIRST_COMPLETED)
-            for f in sorted(done, key=lambda f: inflight[f]):
-                k = inflight.pop(f)
-                yield k, f.result()
-            fill()
+        # one queued chunk per pool: memory bounded, no idle thread
+        yield from _bounded_imap(self.pool, fn, tasks, key, self.threads + 1)
 
     def close(self, cancel: bool = False) -> None:
         # a running chunk cannot be interrupted inside the kernel; it finishes (a fraction
@@ -103,25 +109,7 @@ class LocalExecutor:
         self.description = f"{self.workers} local worker(s) x {self.threads} thread(s)"
 
     def imap_unordered(self, fn: Callable, tasks: Iterable[tuple], key: Callable):
-        from concurrent.futures import FIRST_COMPLETED, wait
-
-        tasks = iter(tasks)
-        inflight = {}
-        limit = 2 * self.workers  # bounded: memory does not grow with the number of chunks
-
-        def fill():
-            for args in tasks:
-                inflight[self.pool.submit(fn, *args)] = key(args)
-                if len(inflight) >= limit:
-                    break
-
-        fill()
-        while inflight:
-            done, _ = wait(list(inflight), return_when=FIRST_COMPLETED)
-            for f in done:
-                k = inflight.pop(f)
-                yield k, f.result()
-            fill()
+        yield from _bounded_imap(self.pool, fn, tasks, key, 2 * self.workers)
 
     def close(self, cancel: bool = False) -> None:
         if cancel:
