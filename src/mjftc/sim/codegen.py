@@ -17,9 +17,11 @@ terms in index order), so each lane computes the same bits in the fused and gene
 
 from __future__ import annotations
 
+import functools
 import hashlib
 import importlib.util
 import os
+import re
 import sys
 import tempfile
 from dataclasses import dataclass
@@ -59,7 +61,7 @@ class Structure:
     def kind(self, mat: str) -> tuple:
         return self.kinds[_MATS.index(mat)]
 
-    @property
+    @functools.cached_property
     def key(self) -> str:
         h = hashlib.blake2b(digest_size=10)
         h.update(repr(self).encode())
@@ -147,6 +149,13 @@ def _w(w, row, off=0):
     return f"W[{w[row] + off} * L + q]"
 
 
+def _load(e, ind, w, *rows):
+    """var_j = W[row j] for each (row, var, count): a lane loop's inputs into registers."""
+    for row, var, count in rows:
+        for j in range(count):
+            e(f"{var}_{j} = {_w(w, row, j)}", ind)
+
+
 def _hoist(st, w, ml) -> str:
     e = _Emit()
     for mat, arg in zip(_MATS, ("A", "B", "F", "C", "K", "Phi", "Gu", "Ge", "A21", "A22", "F2",
@@ -170,9 +179,8 @@ def _measure(st, w, ml) -> _Emit:
     n, r, p, kk = st.n, st.r, st.p, st.kk
     e = _Emit()
     e("for q in range(nl):")
+    _load(e, 1, w, ("X", "x", n), ("XH", "xh", n))
     for j in range(n):
-        e(f"x_{j} = {_w(w, 'X', j)}", 1)
-        e(f"xh_{j} = {_w(w, 'XH', j)}", 1)
         e(f"d_{j} = x_{j} - xh_{j}", 1)
     for a in range(p):
         _sum(e, 1, f"ey_{a}", "0.0", [_term(st, ml, "C", a, j, f"d_{j}") for j in range(n)])
@@ -229,16 +237,8 @@ def _control(st, w, ml) -> _Emit:
                       ("else:", "nftsm")):
         e(cond)
         e("for q in range(nl):", 1)
-        for j in range(n):
-            e(f"xh_{j} = {_w(w, 'XH', j)}", 2)
-        for j in range(r):
-            e(f"gh_{j} = {_w(w, 'GH', j)}", 2)
-        for c in range(m):
-            e(f"fk_{c} = {_w(w, 'FK', c)}", 2)
-        for a in range(kk):
-            e(f"z1_{a} = {_w(w, 'Z1', a)}", 2)
-            e(f"z1d_{a} = {_w(w, 'Z1D', a)}", 2)
-            e(f"z2_{a} = {_w(w, 'Z2', a)}", 2)
+        _load(e, 2, w, ("XH", "xh", n), ("GH", "gh", r), ("FK", "fk", m), ("Z1", "z1", kk),
+              ("Z1D", "z1d", kk), ("Z2", "z2", kk))
         for a in range(kk):
             for ln in _law(law, a):
                 e(ln, 2)
@@ -261,14 +261,7 @@ def _observer(st, w, ml) -> _Emit:
     n, m, r, p = st.n, st.m, st.r, st.p
     e = _Emit()
     e("for q in range(nl):")
-    for j in range(n):
-        e(f"xh_{j} = {_w(w, 'XH', j)}", 1)
-    for j in range(r):
-        e(f"e_{j} = {_w(w, 'ETAH', j)}", 1)
-    for j in range(m):
-        e(f"uf_{j} = {_w(w, 'UF', j)}", 1)
-    for j in range(p):
-        e(f"ey_{j} = {_w(w, 'EY', j)}", 1)
+    _load(e, 1, w, ("XH", "xh", n), ("ETAH", "e", r), ("UF", "uf", m), ("EY", "ey", p))
     for i in range(n + r):
         terms = [_term(st, ml, "Phi", i, j, f"xh_{j}") for j in range(n)]
         terms += [_term(st, ml, "Phi", i, n + j, f"e_{j}") for j in range(r)]
@@ -289,8 +282,7 @@ def _plant(st, w, ml) -> _Emit:
     kB, kF = st.kind("B"), st.kind("F")
     e = _Emit()
     e("for q in range(nl):")
-    for j in range(m):
-        e(f"u_{j} = {_w(w, 'U', j)}", 1)
+    _load(e, 1, w, ("U", "u", m))
     for i in range(n):
         _sum(e, 1, f"bu_{i}", "0.0", [_term(st, ml, "B", i, j, f"u_{j}") for j in range(m)])
         e(f"{_w(w, 'BU', i)} = bu_{i}", 1)
@@ -314,9 +306,7 @@ def _plant(st, w, ml) -> _Emit:
                     e(f"pf_{sx}_{i}_{c} = kc_F_{i}_{c} * tg_{sx}_{c}", 1)
     e("for q in range(nl):", 1)
     e(f"hq = {_w(w, 'H')}", 2)
-    for j in range(n):
-        e(f"x_{j} = {_w(w, 'X', j)}", 2)
-        e(f"bu_{j} = {_w(w, 'BU', j)}", 2)
+    _load(e, 2, w, ("X", "x", n), ("BU", "bu", n))
     forced = [any(kB[i][c] for c in range(st.nsig_f)) or any(kF[i][c] for c in range(st.nsig_g))
               for i in range(n)]
     for sx in range(3):
@@ -381,8 +371,17 @@ def kernel_source(st: Structure) -> str:
               "MEASURE": _measure(st, w, ml), "CONTROL": _control(st, w, ml),
               "OBSERVER": _observer(st, w, ml), "PLANT": _plant(st, w, ml),
               "DIVERGE": _diverge(st, w)}
-    out = []
     tmpl = (Path(__file__).parent / "kernel_template.py").read_text()
+    # _block takes run_kernel's arguments (written, and documented, once: run_kernel's)
+    i = tmpl.index("def run_kernel(\n") + len("def run_kernel(\n")
+    params = tmpl[i:tmpl.index("\n):\n", i) + 1]
+    names = [a.strip() for a in re.sub(r"#[^\n]*", "", params).split(",") if a.strip()]
+    args = _Emit()
+    for k in range(0, len(names), 8):
+        args(", ".join(names[k:k + 8]) + ",")
+    blocks["PARAMS"] = params
+    blocks["ARGS"] = args
+    out = []
     for line in tmpl.splitlines(keepends=True):
         s = line.strip()
         if s.startswith("#@"):

@@ -74,11 +74,12 @@ def entry_kinds(M: np.ndarray) -> np.ndarray:
     return np.where(same, np.where(M[0] != 0, 1, 0), 2).astype(np.int8)
 
 
-def structure(problem: Problem) -> tuple[Structure, list[np.ndarray]]:
+def structure(problem: Problem, observer=None) -> tuple[Structure, list[np.ndarray]]:
     """What the compiled kernel of ``problem`` depends on (see :mod:`.codegen`), and the
-    entry kinds of its matrices (kernel arguments)."""
+    entry kinds of its matrices (kernel arguments). ``observer``: its (Phi, Gu, Ge, Kg) if
+    the caller has them."""
     sysm, so = problem.system, problem.second_order
-    Phi, Gu, Ge, Kg = _observer(problem)
+    Phi, Gu, Ge, Kg = observer if observer is not None else _observer(problem)
     s = problem.signals
     kinds = [entry_kinds(M) for M in (sysm.A, sysm.B, sysm.F, sysm.C, Kg, Phi, Gu, Ge,
                                       so.A21, so.A22, so.F2, so.B2pinv)]
@@ -171,7 +172,7 @@ def simulate_problem(
                     np.ascontiguousarray(s.evaluate("f", tj, prm0)))
 
         tab_g, tab_f = _memo("signals", (*s.content(), prm0, Ts, K, S), table)
-    st, kinds = structure(problem)
+    st, kinds = structure(problem, (Phi, Gu, Ge, Kg))
     run_kernel = kernel_for(st)
     run_kernel(
         sysm.A, sysm.B, sysm.F, sysm.C,

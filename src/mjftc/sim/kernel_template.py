@@ -66,29 +66,8 @@ from mjftc.sim.kernel import (
 
 @numba.njit(**_opts)
 def _block(
-    b, forced,
-    # plant (17)
-    A, B, F, C,
-    # observer (26), (28): z = [xhat; eta] discretised; K = Lambda T_i
-    Phi, Gu, Ge, K, zeta,
-    # controller, second-order form (29)
-    law, A21, A22, B2pinv, F2, xd, k1inv, k2, k2inv, pq, gam, eps, chi, eta, phi, z2floor,
-    c_smc, kp, kd,
-    # signals: compiled programs, channel slices, per-run parameters (P, R), and, when no
-    # signal depends on a per-run parameter, their table on the half-step grid j * Ts/(2S):
-    # tab_g (2 S (K + 1) + 1, r), tab_f (2 S (K + 1) + 1, m)
-    code, consts, starts, cstarts, g0, g1, f0, f1, params, per_run_signals, tab_g, tab_f,
-    # mode paths, ragged: times/modes of run r are [off[r], off[r+1])
-    path_t, path_m, path_off,
-    # initial conditions (n, R), (n, R), (r, R): eta_0 = ghat_0 (e_y(0) term added at k = 0)
-    x0, xhat0, ghat0,
-    # time grid
-    Ts, nsteps, S, rec_every, bound,
-    # outputs, (nrec, R) and (nrec, dim, R); the engine hands out (R, nrec, dim) views
-    o_mode, o_x, o_xhat, o_g, o_ghat, o_u, status, div_step, div_state,
-    # kind of each matrix entry over the modes (int8): 0 zero in every mode, 1 the same value
-    # in every mode, 2 varying (see kernel._madd): A, B, F, C, K, Phi, Gu, Ge, A21, A22, F2, B2+
-    kA, kB, kF, kC, kK, kPhi, kGu, kGe, kA21, kA22, kF2, kB2,
+    b,
+    #@PARAMS
 ):
     """Block b of the batch: lanes b L .. b L + L - 1, every control step."""
     n = A.shape[1]
@@ -286,9 +265,6 @@ def _block(
                         if regular:
                             jt = 2 * S * k + 2 * st + sidx
                             for i in range(n):
-                                if not forced[i]:
-                                    frc[sidx, i, q] = bu[i, q] + 0.0
-                                    continue
                                 v = 0.0
                                 for c in range(nsig_f):
                                     if kB[i, c]:
@@ -398,30 +374,12 @@ def run_kernel(
     # in every mode, 2 varying (see kernel._madd): A, B, F, C, K, Phi, Gu, Ge, A21, A22, F2, B2+
     kA, kB, kF, kC, kK, kPhi, kGu, kGe, kA21, kA22, kF2, kB2,
 ):
-    n = A.shape[1]
-    m = B.shape[2]
-    r = F.shape[2]
-    p = C.shape[1]
-    kk = A21.shape[1]
-    nz = n + r
     R = x0.shape[1]
-    # lanes per block, a compile-time constant
-    L = LANES
-    nblocks = (R + L - 1) // L
-    nsig_g = g1 - g0
-    nsig_f = f1 - f0
-    forced = np.zeros(n, np.bool_)  # rows of B f + F g with some entry
-    for i in range(n):
-        for c in range(nsig_f):
-            forced[i] |= kB[i, c] != 0
-        for c in range(nsig_g):
-            forced[i] |= kF[i, c] != 0
+    nblocks = (R + LANES - 1) // LANES
     for b in prange(nblocks):
         # one call per block: the compiler's parallel passes see a small loop, and the
         # block's code is compiled once as an ordinary function
-        _block(b, forced, A, B, F, C, Phi, Gu, Ge, K, zeta, law, A21, A22, B2pinv, F2, xd, k1inv,
-               k2, k2inv, pq, gam, eps, chi, eta, phi, z2floor, c_smc, kp, kd, code, consts,
-               starts, cstarts, g0, g1, f0, f1, params, per_run_signals, tab_g, tab_f, path_t,
-               path_m, path_off, x0, xhat0, ghat0, Ts, nsteps, S, rec_every, bound, o_mode, o_x,
-               o_xhat, o_g, o_ghat, o_u, status, div_step, div_state, kA, kB, kF, kC, kK, kPhi,
-               kGu, kGe, kA21, kA22, kF2, kB2)
+        _block(
+            b,
+            #@ARGS
+        )
