@@ -10,9 +10,9 @@ from __future__ import annotations
 import statistics
 import time
 
-from mjftc.config import resolve_scenario
 from mjftc.design.lmi import design_lmi
-from mjftc.setup import build_system
+from mjftc.scenario.assemble import build_system
+from mjftc.scenario.schema import resolve_scenario
 
 
 def bench(system, solver: str, reps: int = 5):

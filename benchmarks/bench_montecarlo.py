@@ -133,7 +133,7 @@ def python_control_per_path() -> dict:
     import control as ct
 
     from mjftc.api import prepare
-    from mjftc.setup import build_problem  # noqa: F401
+    from mjftc.scenario.assemble import build_problem  # noqa: F401
 
     sc, pb = prepare("paper")
     s, g, so = pb.system, pb.gains, pb.second_order

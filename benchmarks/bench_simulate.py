@@ -29,24 +29,13 @@ def mjftc_run(pb):
 def python_control_system(pb, path):
     import control
 
-    sysm, g, c, so, sig = pb.system, pb.gains, pb.control, pb.second_order, pb.signals
+    sysm, g, c, sig = pb.system, pb.gains, pb.controller, pb.signals
     n, r = sysm.n, sysm.r
     K = np.einsum("ab,ibp->iap", g.Lambda, g.T)
     zeta = g.zeta
 
-    def law(xh, gh, f, i):
-        k = so.k
-        z1 = xh[:k] - c.xd
-        z1d = xh[k:]
-        z2 = z1d + c.chi * z1
-        pq, gam = c.pq, c.gamma
-        s = z1 + c.k1inv * np.sign(z1) * np.abs(z1) ** gam + np.sign(z2) * np.abs(z2) ** pq / c.k2
-        reg = (z2**2 + c.z2_floor**2) ** ((1 - pq) / 2)
-        core = np.sign(z2) * np.abs(z2) ** (2 - pq) - c.chi * z1 * reg
-        fast = 1 + gam * c.k1inv * np.abs(z1) ** (gam - 1)
-        v = -(c.k2 / pq) * (core * fast + reg * c.epsilon * s)
-        ades = v - c.chi * z1d
-        return so.B2pinv[i] @ (ades - so.A21[i] @ xh[:k] - so.A22[i] @ z1d - so.F2[i] @ gh) - f
+    def law(xh, gh, f, i):  # the law's numpy reference (mjftc.control)
+        return c.step(xh, gh, i, f)
 
     def upd(t, z, u, params):
         i = int(path.mode_at(min(t, path.horizon - 1e-12)))
@@ -71,8 +60,8 @@ def main():
     a = ap.parse_args()
     import control
 
-    from mjftc.config import resolve_scenario
-    from mjftc.setup import build_problem
+    from mjftc.scenario.assemble import build_problem
+    from mjftc.scenario.schema import resolve_scenario
 
     pb = build_problem(resolve_scenario("paper"))
     t0 = time.perf_counter()

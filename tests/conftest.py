@@ -11,14 +11,14 @@ os.environ.setdefault("MJFTC_CACHE", tempfile.mkdtemp(prefix="mjftc-test-cache-"
 
 @pytest.fixture
 def paper():
-    from mjftc.config import resolve_scenario
+    from mjftc.scenario.schema import resolve_scenario
 
     return resolve_scenario("paper")
 
 
 def matrices_scenario(**over):
     """A small two-axis second-order MJS given by its matrices (plant kind = "matrices")."""
-    from mjftc.config import scenario_from_dict
+    from mjftc.scenario.schema import scenario_from_dict
 
     d = {
         "name": "small",

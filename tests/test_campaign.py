@@ -23,9 +23,9 @@ import xarray as xr
 from conftest import matrices_scenario
 
 from mjftc.campaign.montecarlo import run_campaign
-from mjftc.config import dump_scenario
 from mjftc.errors import UsageError
-from mjftc.setup import build_problem
+from mjftc.scenario.assemble import build_problem
+from mjftc.scenario.schema import dump_scenario
 from mjftc.sim.engine import simulate_problem
 
 MJFTC = [str(Path(sys.executable).parent / "mjftc")]

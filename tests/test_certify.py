@@ -113,7 +113,7 @@ def test_operator_matches_ode_integration():
 def test_identical_modes_abscissa_is_twice_mode_abscissa(paper):
     """When all M_i are equal (paper: F = B_1 for every mode), the second moment is
     expm(M t) X0 expm(M t)^T whatever the path: abscissa = 2 max Re eig(M)."""
-    from mjftc.setup import build_problem
+    from mjftc.scenario.assemble import build_problem
 
     pr = build_problem(paper)
     c = certify(pr.system, pr.gains, Ts=pr.Ts)
@@ -128,7 +128,7 @@ def test_identical_modes_abscissa_is_twice_mode_abscissa(paper):
 
 
 def test_not_certified_for_bad_gains(paper):
-    from mjftc.setup import build_problem
+    from mjftc.scenario.assemble import build_problem
 
     pr = build_problem(paper)
     g = pr.gains

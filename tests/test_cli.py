@@ -1,6 +1,7 @@
 """The command line: outputs of simulate/reproduce, exact repeat, and one-line bad input."""
 
 import json
+import re
 import shutil
 import subprocess
 import sys
@@ -71,6 +72,12 @@ def test_gains_file_is_honoured_and_copied(tmp_path):
     np.testing.assert_array_equal(a.values, b.values)
 
 
+def _plant(text, body):
+    """The TOML text with its [plant] section replaced by ``body``."""
+    return re.sub(r"\[plant\]\n.*?(?=\n\[)", "[plant]\n" + body.replace("\\", "\\\\"), text,
+                  count=1, flags=re.S)
+
+
 def _scenario(tmp_path, edit, name="s.toml"):
     text = run("show", "paper").stdout
     text = edit(text)
@@ -85,9 +92,22 @@ BAD = {
     "unknown_key": (lambda tp: _scenario(tp, lambda t: t.replace("[controller]\n",
                                                                  "[controller]\ngamam = 2.0\n")),
                     "did you mean 'gamma'"),
-    "matrix_shape": (lambda tp: _scenario(tp, lambda t: t.replace(
-        'kind = "quadrotor"', 'kind = "matrices"\nA = [[0.0, 1.0], [0.0, 0.0]]\nB = [[1.0]]\n'
-        'C = [[1.0, 0.0]]\nF = [[0.0], [1.0]]')), "plant.B.*does not fit"),
+    "matrix_shape": (lambda tp: _scenario(tp, lambda t: _plant(t, (
+        'kind = "matrices"\nA = [[0.0, 1.0], [0.0, 0.0]]\nB = [[1.0]]\nC = [[1.0, 0.0]]\n'
+        'F = [[0.0], [1.0]]\n'))), "plant.B.*does not fit"),
+    "other_kinds_key": (lambda tp: _scenario(tp, lambda t: t.replace(
+        'kind = "quadrotor"', 'kind = "matrices"\nA = [[0.0, 1.0], [0.0, 0.0]]\n'
+        'B = [[0.0], [1.0]]\nC = [[1.0, 0.0]]\nF = [[0.0], [1.0]]')),
+        "unknown key 'plant.measure'; 'measure' belongs to kind = 'quadrotor'"),
+    "other_laws_gain": (lambda tp: _scenario(tp, lambda t: t.replace(
+        "[controller]\n", "[controller]\nkp = 2.0\n")),
+        "unknown key 'controller.kp'; 'kp' belongs to law = 'pd', not law = 'nftsm'"),
+    "unknown_law": (lambda tp: _scenario(tp, lambda t: t.replace(
+        'law = "nftsm"', 'law = "nftms"')),
+        "controller: unknown controller law 'nftms'; did you mean 'nftsm'"),
+    "unknown_kind": (lambda tp: _scenario(tp, lambda t: t.replace(
+        'kind = "quadrotor"', 'kind = "quadrotr"')),
+        "plant: unknown plant kind 'quadrotr'; did you mean 'quadrotor'"),
     "non_finite": (lambda tp: _scenario(tp, lambda t: t.replace("horizon = 10.0",
                                                                 "horizon = inf")), "horizon"),
     "generator_row": (lambda tp: _scenario(tp, lambda t: t.replace("-0.36", "-0.5")),
@@ -196,9 +216,9 @@ def test_python_api(tmp_path):
 
 
 def test_system_not_in_second_order_form_is_one_clear_line(tmp_path):
-    src = _scenario(tmp_path, lambda t: t.replace(
-        'kind = "quadrotor"', 'kind = "matrices"\nA = [[-1.0, 0.5], [0.0, -2.0]]\n'
-        'B = [[0.0], [1.0]]\nC = [[1.0, 0.0], [0.0, 1.0]]\nF = [[0.0], [1.0]]').replace(
+    src = _scenario(tmp_path, lambda t: _plant(t, (
+        'kind = "matrices"\nA = [[-1.0, 0.5], [0.0, -2.0]]\n'
+        'B = [[0.0], [1.0]]\nC = [[1.0, 0.0], [0.0, 1.0]]\nF = [[0.0], [1.0]]\n')).replace(
         '[initial]\nx = [', '[initial]\nx = [0.1, 0.0]\nxx = [').replace(
         'g = [\n    "fa + w",\n    "fa + w",\n    "w",\n]', 'g = ["w"]').replace(
         'f = [\n    "nl",\n    "nl",\n    "nl",\n]', 'f = ["nl"]'))
@@ -216,7 +236,7 @@ def test_batch_metrics_equal_per_run_definitions(paper):
     """Vectorised metrics over runs against the scalar definitions, run by run, including a
     diverged run (NaN tail)."""
     from mjftc.metrics import batch_metrics, rms, settling_time
-    from mjftc.setup import build_problem
+    from mjftc.scenario.assemble import build_problem
     from mjftc.sim.engine import simulate_problem
 
     sc = paper.model_copy(deep=True)

@@ -3,9 +3,9 @@
 import numpy as np
 from conftest import matrices_scenario
 
-from mjftc.setup import build_problem
-from mjftc.sim import codegen
+from mjftc.scenario.assemble import build_problem
 from mjftc.sim.engine import structure
+from mjftc.sim.kernel import codegen
 
 
 def test_structure_ignores_values_but_not_zero_patterns():

@@ -6,9 +6,9 @@ import sys
 import numpy as np
 import pytest
 
-from mjftc.api import prepare
+from mjftc.api import prepare, switch_law
 from mjftc.compare import Claim, evaluate_claims, reproduce_comparisons, run_comparison, summary_md
-from mjftc.config import scenario_from_dict
+from mjftc.scenario.schema import scenario_from_dict
 
 
 @pytest.fixture(scope="module")
@@ -41,6 +41,9 @@ def test_variants_differ_and_smc_is_pd_without_switching(variants):
 
 def test_explicit_gain_is_kept(paper):
     sc = paper.model_copy(deep=True)
+    # a [controller] section holds its own law's gains only: an explicit SMC slope needs
+    # law = "smc" (the NFTSM reference of the rule then takes the shared gains)
+    sc.controller = switch_law(sc.controller, "controller", "smc")
     sc.controller.c = 3.0  # assignment marks the field as set, like a file does
     vs = run_comparison(sc, ["fafe"], ["smc"], seed=1, horizon=0.5)
     assert vs[0].scenario.controller.c == 3.0
@@ -137,7 +140,7 @@ def test_cli_not_second_order(tmp_path):
                   "B": [[0], [0], [1]], "C": [[1, 0, 0]], "F": [[0], [0], [1]]},
         "markov": {"generator": [[0.0]]}, "controller": {"law": "pd"},
         "initial": {"x": [0.1, 0, 0]}}, "t")
-    from mjftc.config import scenario_dict
+    from mjftc.scenario.schema import scenario_dict
 
     path = tmp_path / "odd.toml"
     path.write_text(tomli_w.dumps(scenario_dict(sc)))

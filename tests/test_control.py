@@ -3,7 +3,8 @@
 import numpy as np
 import pytest
 
-from mjftc.setup import build_problem
+from mjftc.api import switch_law
+from mjftc.scenario.assemble import build_problem
 from mjftc.sim.engine import simulate_problem
 
 
@@ -12,25 +13,27 @@ def sig(z, a):
 
 
 def reference_u(pb, xh, gh, f):
-    c, so = pb.control, pb.second_order
+    c, so = pb.scenario.controller, pb.second_order
     k = so.k
     x1, x2 = xh[:k], xh[k:]
-    z1 = x1 - c.xd
+    z1 = x1 - pb.xd
     z1d = x2
-    z2 = z1d + c.chi * z1
-    pq, gam = c.pq, c.gamma
-    if c.law == 3:  # pd
+    if c.law == "pd":
         ades = -c.kp * z1 - c.kd * z1d
-    elif c.law == 2:  # smc
+    elif c.law == "smc":
         s = z1d + c.c * z1
-        ades = -c.c * z1d - c.epsilon * s - c.eta * np.clip(s / c.phi, -1, 1)
+        ades = -c.c * z1d - c.epsilon * s - c.eta * np.clip(s / c.boundary_layer, -1, 1)
     else:
-        ki = c.k1inv if c.law == 0 else 0.0
-        s = z1 + ki * sig(z1, gam) + (1 / c.k2) * sig(z2, pq)
+        z2 = z1d + c.chi * z1
+        pq = c.p / c.q
+        gam = c.gamma if c.law == "nftsm" else 2.0
+        ki = 1.0 / np.asarray(c.k1) if c.law == "nftsm" else 0.0
+        s = z1 + ki * sig(z1, gam) + (1 / np.asarray(c.k2)) * sig(z2, pq)
         reg = (z2**2 + c.z2_floor**2) ** ((1 - pq) / 2)
         core = sig(z2, 2 - pq) - c.chi * z1 * reg
         fast = 1 + gam * ki * np.abs(z1) ** (gam - 1)
-        v = -(c.k2 / pq) * (core * fast + reg * (c.epsilon * s + c.eta * np.clip(s / c.phi, -1, 1)))
+        v = -(np.asarray(c.k2) / pq) * (core * fast + reg * (
+            c.epsilon * s + c.eta * np.clip(s / c.boundary_layer, -1, 1)))
         ades = v - c.chi * z1d
     i = 0
     rhs = ades - so.A21[i] @ x1 - so.A22[i] @ x2 - so.F2[i] @ gh
@@ -41,9 +44,11 @@ def reference_u(pb, xh, gh, f):
 @pytest.mark.parametrize("z2zero", [False, True])
 def test_first_input_matches_transcription(paper, law, z2zero):
     sc = paper.model_copy(deep=True)
-    sc.controller.law = law
-    sc.controller.chi = 0.5
-    sc.controller.eta = 0.3
+    sc.controller = switch_law(sc.controller, "controller", law)
+    if law != "pd":
+        sc.controller.eta = 0.3
+    if law in ("nftsm", "ntsm"):
+        sc.controller.chi = 0.5
     sc.initial.xhat = [0.1, -0.3, 0.2] + ([0.0, 0.0, 0.0] if z2zero else [0.4, -0.2, 0.05])
     sc.initial.ghat = [0.1, 0.2, -0.1]
     pb = build_problem(sc)

@@ -69,7 +69,7 @@ def test_nonlinearity_block_gives_multipliers():
 
 
 def test_paper_design_certified(paper):
-    from mjftc.setup import build_system
+    from mjftc.scenario.assemble import build_system
 
     system = build_system(paper)
     g = design_lmi(system, zeta=1.0, Ts=1e-3)
@@ -80,7 +80,7 @@ def test_paper_design_certified(paper):
 
 
 def test_paper_design_scs(paper):
-    from mjftc.setup import build_system
+    from mjftc.scenario.assemble import build_system
 
     system = build_system(paper)
     g = design_lmi(system, zeta=1.0, solver="scs", Ts=1e-3)
@@ -99,8 +99,8 @@ def test_max_decay_bisection():
 
 
 def test_angles_only_diagnosis():
-    from mjftc.config import resolve_scenario
-    from mjftc.setup import build_system
+    from mjftc.scenario.assemble import build_system
+    from mjftc.scenario.schema import resolve_scenario
 
     system = build_system(resolve_scenario("paper-angles-only"))
     with pytest.raises(DesignInfeasible) as ei:
@@ -132,7 +132,7 @@ def test_bad_arguments(kw, exc):
 
 
 def test_design_cached(tmp_path, monkeypatch, paper):
-    from mjftc.setup import build_system
+    from mjftc.scenario.assemble import build_system
 
     monkeypatch.setenv("MJFTC_CACHE", str(tmp_path))
     system = build_system(paper)

@@ -6,7 +6,7 @@ import scipy.linalg
 from conftest import matrices_scenario
 
 from mjftc.model.markov import ModePath
-from mjftc.setup import build_problem
+from mjftc.scenario.assemble import build_problem
 from mjftc.sim.engine import simulate_problem
 
 

@@ -4,9 +4,10 @@ import numpy as np
 import pytest
 from conftest import matrices_scenario
 
+from mjftc.api import switch_law
 from mjftc.design.poles import place_observer
 from mjftc.estimation.adaptive import error_matrix, sampled_error_matrix
-from mjftc.setup import build_problem, build_system
+from mjftc.scenario.assemble import build_problem, build_system
 from mjftc.sim.engine import simulate_problem
 
 
@@ -41,7 +42,7 @@ def test_constant_fault_estimate_converges_and_error_decays_as_designed(zeta):
                            simulation={"horizon": 2.0, "control_rate": 500.0, "substeps": 2})
     sc.plant.A, sc.plant.B = [sc.plant.A[0]], [sc.plant.B[0]]
     sc.observer.zeta = max(zeta, 1e-9) if zeta else 0.0
-    sc.observer.law = "fafe" if zeta else "conventional"
+    sc.observer = switch_law(sc.observer, "observer", "fafe" if zeta else "conventional")
     poles = [-30.0, -35, -40, -45, -20, -25]
     sc.observer.poles = poles
     pb = build_problem(sc)

@@ -2,13 +2,13 @@
 
 from __future__ import annotations
 
-from .config import Scenario, resolve_scenario
 from .errors import UsageError
-from .setup import Problem, build_problem
+from .scenario.assemble import Problem, build_problem
+from .scenario.schema import SECTIONS, Scenario, resolve_scenario
 from .sim.engine import simulate_problem
 from .sim.result import SimResult
 
-__all__ = ["load_scenario", "simulate", "prepare"]
+__all__ = ["load_scenario", "simulate", "prepare", "switch_law"]
 
 
 def load_scenario(name_or_path) -> Scenario:
@@ -31,20 +31,29 @@ def prepare(scenario: Scenario | str, *, seed: int | None = None,
     sc.base_dir = base
     from pydantic import ValidationError
 
-    from .config import _one_line
+    from .scenario.schema import _one_line
 
     try:
         if seed is not None:
             sc.simulation.seed = seed
         if horizon is not None:
             sc.simulation.horizon = horizon
-        if observer is not None:
-            sc.observer.law = observer
-        if controller is not None:
-            sc.controller.law = controller
+        for section, name in (("observer", observer), ("controller", controller)):
+            if name is not None and name != getattr(sc, section).law:
+                setattr(sc, section, switch_law(getattr(sc, section), section, name))
     except ValidationError as exc:
         raise _one_line(exc, "option") from None
     return sc, build_problem(sc)
+
+
+def switch_law(params, section: str, name: str):
+    """The ``[observer]`` / ``[controller]`` section of law ``name``, keeping every field it
+    shares with ``params`` (the section of another law); raises UsageError for an unknown
+    law."""
+    reg = SECTIONS[section]
+    if name not in reg:
+        raise UsageError(reg.unknown(name))
+    return reg.params_for(name, params)
 
 
 def simulate(scenario: Scenario | str, *, seed: int | None = None, horizon: float | None = None,

@@ -49,7 +49,7 @@ Scenario_ = Annotated[str, typer.Argument(help="TOML path or packaged scenario n
 @guarded
 def scenarios():
     """List the packaged scenarios."""
-    from .config import packaged_scenarios
+    from .scenario.schema import packaged_scenarios
 
     for name, desc in packaged_scenarios().items():
         typer.echo(f"{name:20s} {desc}")
@@ -60,7 +60,7 @@ def scenarios():
 def show(name: Scenario_):
     """Print a scenario as TOML with every default written out."""
     from .api import load_scenario
-    from .config import dump_scenario
+    from .scenario.schema import dump_scenario
 
     typer.echo(dump_scenario(load_scenario(name)), nl=False)
 

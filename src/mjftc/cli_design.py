@@ -19,8 +19,8 @@ __all__ = ["register", "design_command", "verify_command", "plot_second_moment"]
 
 
 def _load(scenario: str):
-    from .config import resolve_scenario
-    from .setup import build_system
+    from .scenario.assemble import build_system
+    from .scenario.schema import resolve_scenario
 
     sc = resolve_scenario(scenario)
     return sc, build_system(sc)

@@ -62,9 +62,9 @@ from pathlib import Path
 
 import numpy as np
 
-from .config import Scenario
 from .errors import UsageError
 from .metrics import iae, ise, overshoot, rms, settling_time, total_variation
+from .scenario.schema import Scenario
 
 __all__ = ["OBSERVERS", "CONTROLLERS", "Variant", "Claim", "fault_onsets",
            "segment_response_time", "sliding_time", "tune_baselines", "run_comparison",
@@ -153,6 +153,10 @@ def tune_baselines(ctrl, x0, xd, band: float) -> dict:
     """
     from scipy.optimize import brentq
 
+    from .control import CONTROLLERS
+
+    if ctrl.law != "nftsm":  # the reference: the NFTSM with the gains the two laws share
+        ctrl = CONTROLLERS.params_for("nftsm", ctrl)
     xd = np.asarray(xd, float)
     k = xd.size
     amp = np.maximum(np.abs(np.asarray(x0, float)[:k] - xd), 10.0 * band)
@@ -248,7 +252,7 @@ def run_comparison(scenario: Scenario | str, observers: Sequence[str] = OBSERVER
     list of Variant, in the order observers x controllers, then ``extra``; each has its
     metrics (:func:`variant_metrics`).
     """
-    from .api import prepare
+    from .api import prepare, switch_law
     from .sim.engine import simulate_problem
 
     obs, ctl = _check_names(observers, controllers)
@@ -256,7 +260,7 @@ def run_comparison(scenario: Scenario | str, observers: Sequence[str] = OBSERVER
     seed = base_sc.simulation.seed
     base_law = base_sc.controller.law
     _, _, _, path = base_pb.draw_run(seed, 0)
-    rule = tune_baselines(base_sc.controller, base_pb.x0, base_pb.control.xd,
+    rule = tune_baselines(base_sc.controller, base_pb.x0, base_pb.xd,
                           base_sc.simulation.settle_band)
     specs = [(f"{o}+{c}", o, c, None) for o in obs for c in ctl] + list(extra)
     # build every problem first: bad input fails before anything is simulated or written
@@ -265,10 +269,12 @@ def run_comparison(scenario: Scenario | str, observers: Sequence[str] = OBSERVER
         sc = base_sc.model_copy(deep=True)
         sc.base_dir = base_sc.base_dir
         if o == "eso":
-            sc.observer.law, sc.observer.zeta = "fafe", 0.0
-        else:
-            sc.observer.law = o
-        sc.controller.law = c
+            sc.observer = switch_law(sc.observer, "observer", "fafe")
+            sc.observer.zeta = 0.0
+        elif o != sc.observer.law:
+            sc.observer = switch_law(sc.observer, "observer", o)
+        if c != sc.controller.law:
+            sc.controller = switch_law(sc.controller, "controller", c)
         if over is not None:
             for kk, v in over.items():
                 setattr(sc.controller, kk, v)
@@ -303,7 +309,7 @@ def variant_metrics(res, q: int = 0) -> dict:
     k = pb.second_order.k
     names = pb.system.state_names[:k]
     x, g, gh, u = res.x[q], res.g[q], res.ghat[q], res.u[q]
-    xd = pb.control.xd
+    xd = pb.xd
     band = sc.simulation.settle_band
     m: dict = {"diverged": bool(res.diverged[q]), "seed": int(res.seed)}
     onsets = fault_onsets(t, g)
@@ -414,7 +420,7 @@ def _rule_text(variants: Sequence[Variant]) -> str:
     from .api import prepare
 
     _, pb = prepare(sc)
-    r = tune_baselines(sc.controller, pb.x0, pb.control.xd, sc.simulation.settle_band)
+    r = tune_baselines(sc.controller, pb.x0, pb.xd, sc.simulation.settle_band)
     return (f"Baseline tuning (equal secant bandwidth, `mjftc.compare.tune_baselines`): the "
             f"NFTSM's nominal sliding phase takes T_s = {r['T_s']:.4g} s to bring |z1| from "
             f"A = {r['A']:.4g} rad to the band b = {r['b']:.4g} rad, an average rate "

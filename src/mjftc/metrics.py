@@ -152,7 +152,7 @@ def batch_metrics(res, keep: dict | None = None) -> dict:
     x, xh, g, gh, u = res.x, res.xhat, res.g, res.ghat, res.u
     R = x.shape[0]
     k = pb.second_order.k
-    ref = np.concatenate([pb.control.xd, np.zeros(sysm.n - k)])
+    ref = np.concatenate([pb.xd, np.zeros(sysm.n - k)])
     band = pb.scenario.simulation.settle_band
     valid = np.isfinite(x[:, :, 0])
     last = np.maximum(valid.sum(axis=1) - 1, 0)
@@ -161,7 +161,7 @@ def batch_metrics(res, keep: dict | None = None) -> dict:
         fin = x[np.arange(R), last, i]
         states[name] = {"settling_time": settling_times(t, x[:, :, i], ref[i], band),
                         "final": np.where(valid.any(axis=1), fin, np.nan)}
-    z1 = x[:, :, :k] - pb.control.xd
+    z1 = x[:, :, :k] - pb.xd
     zn = _norm(z1)
     late = t >= 0.3 * pb.horizon
     ex = _norm(x - xh)

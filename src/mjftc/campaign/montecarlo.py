@@ -38,9 +38,9 @@ from pathlib import Path
 import numpy as np
 import tomllib
 
-from ..config import Scenario, dump_scenario, scenario_from_dict, scenario_hash
 from ..errors import UsageError
 from ..io import atomic_write_bytes, atomic_write_text
+from ..scenario.schema import Scenario, dump_scenario, scenario_from_dict, scenario_hash
 from . import storage as st
 
 __all__ = ["run_campaign", "compute_chunk", "summarize", "write_figures", "DEFAULT_CHUNK",
@@ -57,7 +57,7 @@ _PROBLEMS: dict = {}
 def _problem(toml_text: str, base_dir: str | None, h: str):
     pb = _PROBLEMS.get(h)
     if pb is None:
-        from ..setup import build_problem
+        from ..scenario.assemble import build_problem
 
         sc = scenario_from_dict(tomllib.loads(toml_text), "campaign scenario", base_dir)
         if scenario_hash(sc) != h:
@@ -434,7 +434,7 @@ def summarize(out: Path, problem=None) -> dict:
     grp = zarr.open_group(str(out / st.STORE_NAME), mode="r", zarr_format=3)
     attrs = dict(grp.attrs)
     if problem is None:
-        from ..setup import build_problem
+        from ..scenario.assemble import build_problem
 
         problem = build_problem(scenario_from_dict(tomllib.loads(attrs["scenario_toml"]),
                                                    "campaign scenario"))

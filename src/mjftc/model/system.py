@@ -48,6 +48,9 @@ class MarkovJumpSystem:
         Names of the n states (used in files, tables and figures).
     state_units : tuple of str
         Unit of each state (e.g. ``"rad"``, ``"rad/s"``).
+    input_names, input_units, fault_names, fault_units : tuple of str
+        Names and units of the m inputs (columns of B) and the r fault channels (columns of
+        F, the components of g); default u1.., g1.. without units.
     """
 
     A: np.ndarray
@@ -57,8 +60,22 @@ class MarkovJumpSystem:
     generator: Generator
     state_names: tuple[str, ...]
     state_units: tuple[str, ...]
+    input_names: tuple[str, ...] = ()
+    input_units: tuple[str, ...] = ()
+    fault_names: tuple[str, ...] = ()
+    fault_units: tuple[str, ...] = ()
 
     def __post_init__(self):
+        # inputs and fault channels unnamed: u1.., g1.. without units
+        for attr, count, stem in (("input", self.B.shape[-1], "u"),
+                                  ("fault", self.F.shape[-1], "g")):
+            names = getattr(self, f"{attr}_names") or tuple(f"{stem}{j + 1}" for j in range(count))
+            units = getattr(self, f"{attr}_units") or ("",) * len(names)
+            object.__setattr__(self, f"{attr}_names", tuple(names))
+            object.__setattr__(self, f"{attr}_units", tuple(units))
+        self._check()
+
+    def _check(self):
         N = self.generator.n_modes
         A, B, C, F = self.A, self.B, self.C, self.F
         for name, M in (("A", A), ("B", B), ("C", C), ("F", F)):
@@ -76,9 +93,18 @@ class MarkovJumpSystem:
                 shape = {"A": A, "B": B, "C": C, "F": F}[name].shape[1:]
                 raise ScenarioError(f"plant.{name}: shape {shape} does not "
                                     f"fit n = {n} states; give per-mode {name} with {need}")
-        if len(self.state_names) != n:
-            raise ScenarioError(f"plant.states: {len(self.state_names)} names for {n} states; "
-                                "give one name per state")
+        for field, names, units, count, what in (
+                ("states", self.state_names, self.state_units, n, "states"),
+                ("inputs", self.input_names, self.input_units, B.shape[2], "inputs (columns of B)"),
+                ("faults", self.fault_names, self.fault_units, F.shape[2],
+                 "fault channels (columns of F)")):
+            if len(names) != count:
+                raise ScenarioError(f"plant.{field}: {len(names)} names for {count} {what}; "
+                                    "give one name each")
+            if len(units) != count:
+                unit = {"states": "units", "inputs": "input_units", "faults": "fault_units"}[field]
+                raise ScenarioError(f"plant.{unit}: {len(units)} units for {count} {what}; "
+                                    "give one unit each")
 
     # sizes -------------------------------------------------------------------------------
     @property

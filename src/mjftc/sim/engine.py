@@ -8,10 +8,13 @@ from collections.abc import Sequence
 
 import numpy as np
 
+from ..control import PACKAGED
 from ..estimation.adaptive import discretize_observer
+from ..estimation.fafe import OBSERVERS
 from ..model.markov import ModePath
-from ..setup import Problem, mode_path_arrays
-from .codegen import Structure, is_compiled, kernel_for
+from ..scenario.assemble import Problem, mode_path_arrays
+from .kernel.args import KernelArgs
+from .kernel.codegen import Structure, is_compiled, kernel_for
 from .result import SimResult
 
 __all__ = ["simulate_problem", "kernel_cached"]
@@ -86,8 +89,23 @@ def structure(problem: Problem, observer=None) -> tuple[Structure, list[np.ndarr
     st = Structure.of(
         n=sysm.n, m=sysm.m, r=sysm.r, p=sysm.C.shape[1], kk=so.k,
         nsig_f=s.channels["f"].stop - s.channels["f"].start,
-        nsig_g=s.channels["g"].stop - s.channels["g"].start, kinds=kinds)
+        nsig_g=s.channels["g"].stop - s.channels["g"].start, kinds=kinds,
+        laws=kernel_laws(problem.controller.name), observer=_emitting_observer(problem))
     return st, kinds
+
+
+def kernel_laws(law: str) -> tuple[str, ...]:
+    """The controller laws one kernel serves: every packaged law (so the variants of a
+    comparison share one compiled kernel), and ``law`` if it is not one of them."""
+    return PACKAGED if law in PACKAGED else (*PACKAGED, law)
+
+
+def _emitting_observer(problem: Problem) -> str:
+    """The observer law that defines the kernel code of ``problem``'s law (the conventional
+    law runs FAFE's code with zeta = 0: one kernel for both)."""
+    cls = OBSERVERS.get(problem.scenario.observer.law)
+    owner = next(c for c in cls.__mro__ if "emit_correct" in c.__dict__)
+    return owner.name
 
 
 def _observer(problem: Problem):
@@ -128,7 +146,7 @@ def simulate_problem(
     """
     idx = np.arange(runs) if isinstance(runs, (int, np.integer)) else np.asarray(runs, int)
     R = len(idx)
-    sysm, g, c, so = problem.system, problem.gains, problem.control, problem.second_order
+    sysm, g, so = problem.system, problem.gains, problem.second_order
     n, m, r = sysm.n, sysm.m, sysm.r
     x0 = np.empty((n, R))
     P = max(len(problem.param_names), 1)
@@ -174,18 +192,22 @@ def simulate_problem(
         tab_g, tab_f = _memo("signals", (*s.content(), prm0, Ts, K, S), table)
     st, kinds = structure(problem, (Phi, Gu, Ge, Kg))
     run_kernel = kernel_for(st)
-    run_kernel(
-        sysm.A, sysm.B, sysm.F, sysm.C,
-        Phi, Gu, Ge, Kg, float(g.zeta),
-        c.law, so.A21, so.A22, so.B2pinv, so.F2, c.xd, c.k1inv, c.k2, c.k2inv, c.pq, c.gamma,
-        c.epsilon, c.chi, c.eta, c.phi, c.z2_floor, c.c, c.kp, c.kd,
-        s.code, s.consts, s.starts, s.cstarts, s.channels["g"].start, s.channels["g"].stop,
-        s.channels["f"].start, s.channels["f"].stop, prm, problem.per_run_signals, tab_g, tab_f,
-        pt, pm, poff, np.ascontiguousarray(x0), xh0, gh0,
-        Ts, K, S, int(record_every), float(problem.scenario.simulation.divergence_bound),
-        o_mode, o_x, o_xh, o_g, o_gh, o_u, status, dstep, dstate,
-        *kinds,
-    )
+    ctrl = problem.controller
+    run_kernel(*KernelArgs(
+        A=sysm.A, B=sysm.B, F=sysm.F, C=sysm.C, Phi=Phi, Gu=Gu, Ge=Ge, K=Kg,
+        zeta=float(g.zeta), law=st.laws.index(ctrl.name), A21=so.A21, A22=so.A22,
+        B2pinv=so.B2pinv, F2=so.F2, xd=ctrl.xd, cvals=np.ascontiguousarray(ctrl.kernel_values()),
+        code=s.code, consts=s.consts, starts=s.starts, cstarts=s.cstarts,
+        g0=s.channels["g"].start, g1=s.channels["g"].stop, f0=s.channels["f"].start,
+        f1=s.channels["f"].stop, params=prm, per_run_signals=problem.per_run_signals,
+        tab_g=tab_g, tab_f=tab_f, path_t=pt, path_m=pm, path_off=poff,
+        x0=np.ascontiguousarray(x0), xhat0=xh0, ghat0=gh0, Ts=Ts, nsteps=K, S=S,
+        rec_every=int(record_every), bound=float(problem.scenario.simulation.divergence_bound),
+        o_mode=o_mode, o_x=o_x, o_xhat=o_xh, o_g=o_g, o_ghat=o_gh, o_u=o_u, status=status,
+        div_step=dstep, div_state=dstate,
+        **dict(zip(("kA", "kB", "kF", "kC", "kK", "kPhi", "kGu", "kGe", "kA21", "kA22", "kF2",
+                    "kB2"), kinds, strict=True)),
+    ).values())
     t = np.arange(nrec) * record_every * Ts
     return SimResult(
         problem=problem, seed=int(seed), runs=idx, t=t,

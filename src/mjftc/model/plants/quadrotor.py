@@ -7,10 +7,16 @@ paper does not print B_1..B_4 (NOTES.md item 1); the default effectiveness per m
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Literal
 
 import numpy as np
+from pydantic import Field, field_validator
 
-__all__ = ["QDRONE", "QuadrotorParams", "attitude_matrices", "DEFAULT_EFFECTIVENESS"]
+from ...components import finite_entries
+from .base import PLANTS, Plant, PlantParams
+
+__all__ = ["QDRONE", "QuadrotorParams", "attitude_matrices", "DEFAULT_EFFECTIVENESS",
+           "Quadrotor", "QuadrotorSection"]
 
 
 @dataclass(frozen=True)
@@ -56,3 +62,51 @@ def attitude_matrices(params: QuadrotorParams, effectiveness, measure: str):
     F1[3:] = Jinv
     F = np.repeat(F1[None], N, axis=0)
     return A, B, C, F
+
+
+class QuadrotorSection(PlantParams):
+    """``[plant]`` with ``kind = "quadrotor"``: Table 1 and the per-mode effectiveness."""
+
+    kind: Literal["quadrotor"] = "quadrotor"
+    measure: Literal["angles_and_rates", "angles"] = "angles_and_rates"
+    mass: float = Field(1.121, gt=0, description="kg, Table 1")
+    gravity: float = Field(9.80, gt=0, description="m/s^2, Table 1")
+    Ix: float = Field(0.010, gt=0, description="kg m^2, Table 1")
+    Iy: float = Field(0.008, gt=0, description="kg m^2, Table 1")
+    Iz: float = Field(0.015, gt=0, description="kg m^2, Table 1")
+    effectiveness: list[list[float]] = Field(
+        default_factory=lambda: [list(e) for e in DEFAULT_EFFECTIVENESS],
+        description="per mode, actuator effectiveness on roll, pitch, yaw (NOTES item 1)")
+
+    @field_validator("effectiveness")
+    @classmethod
+    def _fin(cls, v):
+        return finite_entries(v, "plant.effectiveness")
+
+
+@PLANTS.register
+class Quadrotor(Plant):
+    """The paper's attitude model (13) with per-mode actuator effectiveness."""
+
+    name = "quadrotor"
+    Params = QuadrotorSection
+    summary = "quadrotor attitude, eqs. (12)-(13), Table 1, per-mode torque effectiveness"
+
+    @classmethod
+    def system(cls, params, generator):
+        from ...errors import ScenarioError
+        from ..system import MarkovJumpSystem
+
+        N = generator.n_modes
+        eff = np.asarray(params.effectiveness, float)
+        if eff.ndim != 2 or eff.shape != (N, 3):
+            raise ScenarioError(f"plant.effectiveness: shape {eff.shape}; need one row of 3 "
+                                f"(roll, pitch, yaw) per mode ({N} modes)")
+        if np.any(eff <= 0) or np.any(eff > 1):
+            raise ScenarioError("plant.effectiveness: entries must be in (0, 1] (1 = healthy)")
+        phys = QuadrotorParams(params.mass, params.gravity, params.Ix, params.Iy, params.Iz)
+        A, B, C, F = attitude_matrices(phys, eff, params.measure)
+        torques = ("tau_phi", "tau_theta", "tau_psi")
+        return MarkovJumpSystem(A, B, C, F, generator, STATE_NAMES, STATE_UNITS,
+                                torques, ("N m",) * 3, ("g_roll", "g_pitch", "g_yaw"),
+                                ("N m",) * 3)

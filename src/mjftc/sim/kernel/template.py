@@ -1,5 +1,6 @@
 # ruff: noqa: F401, F821, F841
-"""Template of the closed-loop kernel; :mod:`mjftc.sim.codegen` completes it for one structure.
+"""Template of the closed-loop kernel; :mod:`mjftc.sim.kernel.codegen` completes it for one
+structure.
 
 This file is text, never imported: the generator replaces each ``#@NAME`` line with code
 written for the structure of the problem (its dimensions and which matrix entries are zero,
@@ -28,15 +29,18 @@ per-run signals).
 One control interval [t_k, t_k + Ts] (the flight computer's cycle):
 
 1. sample e_y = y_k - C_i xhat_k = C_i (x(t_k) - xhat_k) (mode i = r(t_k) is known);
-2. control u_k from (xhat_k, ghat_k) by the law of :mod:`mjftc.control.laws`, held (ZOH)
+2. control u_k from (xhat_k, ghat_k) by the law of :mod:`mjftc.control`, held (ZOH)
    (ghat_k = eta_k + zeta K_i e_y,k, the FAFE law (28) in integrated form);
 3. observer (26) with (28), state z = [xhat; eta]: exact model propagation with u + f and
-   the innovation held (see :mod:`mjftc.estimation.adaptive`):
+   the innovation held (see :mod:`mjftc.estimation.adaptive`, :mod:`mjftc.estimation.fafe`):
    z_{k+1} = Phi_i z_k + Gu_i (u_k + f_k) + Ge_i e_y,k;
 4. plant (17) by RK4, ``S`` steps per segment, the interval split at each mode switch so the
    plant switches at the exact sampled instant.
 
 The known f used by controller and observer is its Simpson average over the coming interval.
+
+The parameters of ``run_kernel`` and ``_block`` are the fields of
+:class:`mjftc.sim.kernel.args.KernelArgs`, in order (documented there).
 """
 
 import math
@@ -46,13 +50,9 @@ import numpy as np
 from numba import prange
 
 from mjftc.model.signals import STACK
-from mjftc.sim.kernel import (
+from mjftc.sim.kernel.lanes import (
     _TINY,
     LANES,
-    LAW_NFTSM,
-    LAW_NTSM,
-    LAW_PD,
-    LAW_SMC,
     _advance,
     _eval_signals,
     _load_lane,
@@ -351,28 +351,7 @@ def _block(
 
 @numba.njit(parallel=True, **_opts)
 def run_kernel(
-    # plant (17)
-    A, B, F, C,
-    # observer (26), (28): z = [xhat; eta] discretised; K = Lambda T_i
-    Phi, Gu, Ge, K, zeta,
-    # controller, second-order form (29)
-    law, A21, A22, B2pinv, F2, xd, k1inv, k2, k2inv, pq, gam, eps, chi, eta, phi, z2floor,
-    c_smc, kp, kd,
-    # signals: compiled programs, channel slices, per-run parameters (P, R), and, when no
-    # signal depends on a per-run parameter, their table on the half-step grid j * Ts/(2S):
-    # tab_g (2 S (K + 1) + 1, r), tab_f (2 S (K + 1) + 1, m)
-    code, consts, starts, cstarts, g0, g1, f0, f1, params, per_run_signals, tab_g, tab_f,
-    # mode paths, ragged: times/modes of run r are [off[r], off[r+1])
-    path_t, path_m, path_off,
-    # initial conditions (n, R), (n, R), (r, R): eta_0 = ghat_0 (e_y(0) term added at k = 0)
-    x0, xhat0, ghat0,
-    # time grid
-    Ts, nsteps, S, rec_every, bound,
-    # outputs, (nrec, R) and (nrec, dim, R); the engine hands out (R, nrec, dim) views
-    o_mode, o_x, o_xhat, o_g, o_ghat, o_u, status, div_step, div_state,
-    # kind of each matrix entry over the modes (int8): 0 zero in every mode, 1 the same value
-    # in every mode, 2 varying (see kernel._madd): A, B, F, C, K, Phi, Gu, Ge, A21, A22, F2, B2+
-    kA, kB, kF, kC, kK, kPhi, kGu, kGe, kA21, kA22, kF2, kB2,
+    #@PARAMS
 ):
     R = x0.shape[1]
     nblocks = (R + LANES - 1) // LANES

@@ -1,7 +1,7 @@
 """Scenario files (TOML) -> validated :class:`Scenario` objects. The only module that reads them.
 
 A scenario is validated once here (types, shapes, ranges, unknown keys) and once more when
-its numerical objects are built (:mod:`mjftc.setup`: generator, matrices, expressions); every
+its numerical objects are built (:mod:`mjftc.scenario.assemble`: generator, matrices, expressions); every
 error is a :class:`~mjftc.errors.ScenarioError` whose one-line message names the field, the
 value and the fix. ``dump_scenario`` writes every default out, so a resolved scenario file
 repeats a run exactly.
@@ -19,9 +19,20 @@ from typing import Any, Literal
 
 import tomli_w
 import tomllib
-from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator, model_validator
+from pydantic import (
+    BaseModel,
+    Field,
+    SerializeAsAny,
+    ValidationError,
+    field_validator,
+    model_validator,
+)
 
-from .errors import ScenarioError
+from ..components import Registry, Strict, finite_entries
+from ..control import CONTROLLERS, ControllerParams
+from ..errors import ScenarioError
+from ..estimation.fafe import OBSERVERS, ObserverParams
+from ..model.plants import PLANTS, PlantParams
 
 __all__ = ["Scenario", "load_scenario_file", "packaged_scenarios", "resolve_scenario",
            "dump_scenario", "scenario_hash"]
@@ -29,63 +40,7 @@ __all__ = ["Scenario", "load_scenario_file", "packaged_scenarios", "resolve_scen
 Matrix = list[list[float]]
 
 
-class _Strict(BaseModel):
-    model_config = ConfigDict(extra="forbid", validate_assignment=True)
-
-
-def _finite(v, where):
-    def walk(x):
-        if isinstance(x, list):
-            for y in x:
-                walk(y)
-        elif isinstance(x, float) and not math.isfinite(x):
-            raise ValueError(f"non-finite entry {x!r} in {where}; every entry must be finite")
-    walk(v)
-    return v
-
-
-class Plant(_Strict):
-    """The plant: the packaged quadrotor (``kind = "quadrotor"``) or any MJS by its matrices.
-
-    For ``kind = "matrices"``, ``A``, ``B``, ``C``, ``F`` are each one matrix for all modes or
-    a list of one matrix per mode.
-    """
-
-    kind: Literal["quadrotor", "matrices"] = "quadrotor"
-    # quadrotor (Table 1, eq. (13))
-    measure: Literal["angles_and_rates", "angles"] = "angles_and_rates"
-    mass: float = Field(1.121, gt=0, description="kg, Table 1")
-    gravity: float = Field(9.80, gt=0, description="m/s^2, Table 1")
-    Ix: float = Field(0.010, gt=0, description="kg m^2, Table 1")
-    Iy: float = Field(0.008, gt=0, description="kg m^2, Table 1")
-    Iz: float = Field(0.015, gt=0, description="kg m^2, Table 1")
-    effectiveness: Matrix = Field(
-        default_factory=lambda: [[1.0, 1.0, 1.0], [0.5, 1.0, 1.0], [1.0, 0.5, 1.0],
-                                 [0.5, 0.5, 1.0]],
-        description="per mode, actuator effectiveness on roll, pitch, yaw (NOTES item 1)")
-    # generic matrices
-    states: list[str] | None = None
-    units: list[str] | None = None
-    A: list | None = None
-    B: list | None = None
-    C: list | None = None
-    F: list | None = None
-
-    @field_validator("effectiveness", "A", "B", "C", "F")
-    @classmethod
-    def _fin(cls, v, info):
-        return _finite(v, f"plant.{info.field_name}")
-
-    @model_validator(mode="after")
-    def _kind(self):
-        if self.kind == "matrices":
-            missing = [k for k in ("A", "B", "C", "F") if getattr(self, k) is None]
-            if missing:
-                raise ValueError(f"kind = 'matrices' needs {', '.join(missing)}")
-        return self
-
-
-class Markov(_Strict):
+class Markov(Strict):
     """The mode process: generator Pi (row i = from mode i, rows sum to 0), eq. (52)."""
 
     generator: Matrix = Field(default_factory=lambda: [
@@ -96,10 +51,10 @@ class Markov(_Strict):
     @field_validator("generator")
     @classmethod
     def _fin(cls, v):
-        return _finite(v, "markov.generator")
+        return finite_entries(v, "markov.generator")
 
 
-class Initial(_Strict):
+class Initial(Strict):
     """Initial state of plant and observer (Section 4: attitude 0.2, -0.2, 0.5 rad; rates 0)."""
 
     x: list[float] = Field(default_factory=lambda: [0.2, -0.2, 0.5, 0.0, 0.0, 0.0])
@@ -107,84 +62,13 @@ class Initial(_Strict):
     ghat: list[float] | None = Field(None, description="default: zeros")
 
 
-class Reference(_Strict):
+class Reference(Strict):
     """Constant set-point x_d for x1 (eq. (30)); default the origin."""
 
     x1: list[float] | None = None
 
 
-class Observer(_Strict):
-    """Adaptive observer (26) with the FAFE law (28).
-
-    ``design``: ``"poles"`` (extended-state pole placement, see
-    :mod:`mjftc.design.poles`), ``"lmi"`` (Theorem 1) or ``"file"`` (``gains_file``).
-    ``law = "conventional"`` runs the conventional adaptive law of the paper's ref. [42] the
-    way the paper compares it: the gains designed for this ``zeta`` (same L_i, T_i, Lambda)
-    with zeta set to 0. For a conventional observer designed as such, use ``law = "fafe"``
-    with ``zeta = 0``.
-    """
-
-    law: Literal["fafe", "conventional"] = "fafe"
-    zeta: float = Field(1.0, ge=0, description="s, FAFE derivative weight (Section 4: 1)")
-    design: Literal["poles", "lmi", "file"] = "poles"
-    gains_file: str | None = None
-    poles: list[float] | None = Field(None, description="1/s, n + r augmented error poles")
-    Lambda: float = Field(1.0, gt=0, description="scale of Lambda = Lambda * I")
-    lmi_margin: float = Field(1e-3, ge=0)
-    lmi_decay: float = Field(0.0, ge=0, description="1/s")
-    lmi_max_decay: bool = Field(True, description="design = 'lmi': maximise the decay rate")
-    lmi_lambda: float = Field(1000.0, gt=0, description="design = 'lmi': fastest fault-channel "
-                              "rate Lambda_scale (1/s) that sets Lambda (design/lmi.py)")
-
-    @model_validator(mode="after")
-    def _file(self):
-        if self.design == "file" and not self.gains_file:
-            raise ValueError("design = 'file' needs gains_file = 'path/to/gains.json'")
-        if self.poles is not None and any((not math.isfinite(p)) or p >= 0 for p in self.poles):
-            raise ValueError(f"poles = {self.poles}: every pole must be a finite negative "
-                             "number (1/s)")
-        return self
-
-
-class Controller(_Strict):
-    """Sliding-mode controller: NFTSM (32)-(37) and the baselines.
-
-    ``law``: ``nftsm`` (ours), ``ntsm`` (no fast term), ``smc`` (linear surface),
-    ``pd``. See :mod:`mjftc.control.laws` for the equations and the bounded form used.
-    """
-
-    law: Literal["nftsm", "ntsm", "smc", "pd"] = "nftsm"
-    p: int = 7
-    q: int = 5
-    gamma: float = 2.0
-    k1: list[float] | float = Field(1.0, description="kappa_1, per axis")
-    k2: list[float] | float = Field(20.0, description="kappa_2, per axis")
-    epsilon: float = Field(30.0, ge=0, description="1/s, reaching rate of s (paper: 0.1)")
-    chi: float = Field(0.0, ge=0, description="1/s, virtual-control gain of eq. (30)")
-    eta: float = Field(0.0, ge=0, description="rad/s^2, switching gain (0: off, as the paper)")
-    boundary_layer: float = Field(0.05, gt=0, description="rad, width phi of sat(s/phi)")
-    z2_floor: float = Field(0.01, gt=0, description="rad/s, regularisation of |z2|^(1-p/q)")
-    c: float = Field(5.0, gt=0, description="1/s, slope of the linear SMC surface")
-    kp: float = Field(25.0, gt=0, description="1/s^2, PD proportional gain")
-    kd: float = Field(10.0, gt=0, description="1/s, PD derivative gain")
-
-    @model_validator(mode="after")
-    def _exponents(self):
-        p, q = self.p, self.q
-        if p <= 0 or q <= 0 or p % 2 == 0 or q % 2 == 0 or not (1 < p / q < 2):
-            raise ValueError(f"p = {p}, q = {q}: p and q must be positive odd integers with "
-                             "1 < p/q < 2 (e.g. p = 7, q = 5)")
-        if not self.gamma > p / q:
-            raise ValueError(f"gamma = {self.gamma}: must exceed p/q = {p / q:.4g} (Lemma 3)")
-        for name in ("k1", "k2"):
-            v = getattr(self, name)
-            vals = v if isinstance(v, list) else [v]
-            if any((not math.isfinite(x)) or x <= 0 for x in vals):
-                raise ValueError(f"{name} = {v}: gains must be finite and > 0")
-        return self
-
-
-class Simulation(_Strict):
+class Simulation(Strict):
     """Sampled-data simulation settings."""
 
     horizon: float = Field(10.0, description="s")
@@ -203,7 +87,7 @@ class Simulation(_Strict):
         return self
 
 
-class Distribution(_Strict):
+class Distribution(Strict):
     """A per-run random draw: uniform(low, high), normal(mean, std) or choice(values)."""
 
     dist: Literal["uniform", "normal", "choice"] = "uniform"
@@ -226,7 +110,7 @@ class Distribution(_Strict):
         return self
 
 
-class Randomize(_Strict):
+class Randomize(Strict):
     """What varies between Monte Carlo runs (beyond the mode path, which always does).
 
     ``initial_mode``: ``"fixed"`` (markov.initial_mode), ``"stationary"`` or a list of
@@ -239,24 +123,32 @@ class Randomize(_Strict):
     parameters: dict[str, Distribution] = Field(default_factory=dict)
 
 
-class Scenario(_Strict):
+class Scenario(Strict):
     """A whole scenario: plant, modes, signals, observer, controller, simulation."""
 
     name: str = "unnamed"
     description: str = ""
-    plant: Plant = Field(default_factory=Plant)
+    plant: SerializeAsAny[PlantParams] = Field(default_factory=lambda: PLANTS.validate({}))
     markov: Markov = Field(default_factory=Markov)
     parameters: dict[str, float] = Field(default_factory=dict)
     signals: dict[str, Any] = Field(default_factory=dict)
     channels: dict[str, list[Any]] = Field(default_factory=dict)
     initial: Initial = Field(default_factory=Initial)
     reference: Reference = Field(default_factory=Reference)
-    observer: Observer = Field(default_factory=Observer)
-    controller: Controller = Field(default_factory=Controller)
+    observer: SerializeAsAny[ObserverParams] = Field(
+        default_factory=lambda: OBSERVERS.validate({}))
+    controller: SerializeAsAny[ControllerParams] = Field(
+        default_factory=lambda: CONTROLLERS.validate({}))
     simulation: Simulation = Field(default_factory=Simulation)
     randomize: Randomize = Field(default_factory=Randomize)
     #: directory relative paths in the file are resolved against (not written out)
     base_dir: str | None = Field(None, exclude=True)
+
+    @field_validator("plant", "observer", "controller", mode="before")
+    @classmethod
+    def _component(cls, v, info):
+        """The section of the component its ``kind`` / ``law`` names (the registries)."""
+        return SECTIONS[info.field_name].validate(v)
 
     @field_validator("channels")
     @classmethod
@@ -277,6 +169,10 @@ class Scenario(_Strict):
         return path
 
 
+#: the sections whose model a registry picks, by the section's name
+SECTIONS: dict[str, Registry] = {"plant": PLANTS, "observer": OBSERVERS, "controller": CONTROLLERS}
+
+
 # --------------------------------------------------------------------------- errors
 def _loc(loc) -> str:
     parts = []
@@ -288,11 +184,19 @@ def _loc(loc) -> str:
     return ".".join(parts)
 
 
-def _model_at(loc) -> type[BaseModel] | None:
+def _model_at(loc, data=None) -> type[BaseModel] | None:
+    """The model of the section at ``loc``; a registry's section by its ``kind`` / ``law``
+    in ``data`` (the input being validated, when known)."""
     model: Any = Scenario
     for x in loc:
         if isinstance(x, int) or not (isinstance(model, type) and issubclass(model, BaseModel)):
             return None
+        if model is Scenario and x in SECTIONS:
+            reg = SECTIONS[x]
+            sec = data.get(x) if isinstance(data, dict) else None
+            name = sec.get(reg.key, reg.default) if isinstance(sec, dict) else reg.default
+            model = reg.get(name).Params if name in reg else None
+            continue
         f = model.model_fields.get(x)
         if f is None:
             return None
@@ -301,20 +205,37 @@ def _model_at(loc) -> type[BaseModel] | None:
     return model
 
 
-def _one_line(exc: ValidationError, source: str) -> ScenarioError:
+def _owners(section: str, key: str) -> list[str]:
+    """The components of a registry section whose parameters have the field ``key``."""
+    reg = SECTIONS[section]
+    return [nm for nm in reg.names() if key in reg.get(nm).Params.model_fields]
+
+
+def _unknown_key(loc, where: str, source: str, data) -> ScenarioError:
+    parent = _model_at(loc[:-1], data)
+    key = str(loc[-1])
+    hint = ""
+    if parent is not None:
+        names = [n for n in parent.model_fields if n != "base_dir"]
+        near = difflib.get_close_matches(key, names, n=1, cutoff=0.5)
+        owners = _owners(loc[0], key) if len(loc) == 2 and loc[0] in SECTIONS else []
+        if owners:
+            reg = SECTIONS[loc[0]]
+            hint = (f"; {key!r} belongs to {reg.key} = {' or '.join(map(repr, owners))}, not "
+                    f"{reg.key} = {parent.model_fields[reg.key].default!r}; valid keys here: "
+                    f"{', '.join(names)}")
+        else:
+            hint = (f"; did you mean {near[0]!r}?" if near
+                    else f"; valid keys here: {', '.join(names)}")
+    return ScenarioError(f"{source}: unknown key {where!r}{hint}")
+
+
+def _one_line(exc: ValidationError, source: str, data=None) -> ScenarioError:
     err = exc.errors()[0]
     loc = err["loc"]
     where = _loc(loc)
     if err["type"] == "extra_forbidden":
-        parent = _model_at(loc[:-1])
-        key = str(loc[-1])
-        hint = ""
-        if parent is not None:
-            names = [n for n in parent.model_fields if n != "base_dir"]
-            near = difflib.get_close_matches(key, names, n=1, cutoff=0.5)
-            hint = (f"; did you mean {near[0]!r}?" if near
-                    else f"; valid keys here: {', '.join(names)}")
-        return ScenarioError(f"{source}: unknown key {where!r}{hint}")
+        return _unknown_key(loc, where, source, data)
     msg = err["msg"]
     if msg.startswith("Value error, "):
         msg = msg[len("Value error, "):]
@@ -340,7 +261,7 @@ def scenario_from_dict(data: dict, source: str, base_dir: str | None = None) -> 
     try:
         sc = Scenario.model_validate(data)
     except ValidationError as exc:
-        raise _one_line(exc, source) from None
+        raise _one_line(exc, source, data) from None
     sc.base_dir = base_dir
     return sc
 

@@ -1,7 +1,7 @@
 """Building blocks of the compiled closed-loop kernel (lane helpers, vectorisable log/exp).
 
-The kernel itself is :mod:`mjftc.sim.kernel_template`, completed for the structure of a
-problem by :mod:`mjftc.sim.codegen` (see there for the control interval it runs).
+The kernel itself is :mod:`mjftc.sim.kernel.template`, completed for the structure of a
+problem by :mod:`mjftc.sim.kernel.codegen` (see there for the control interval it runs).
 
 Layout: every array that varies per run has the run index last (``x[i, q]``), and every
 lane loop runs over the lanes of a block innermost, so LLVM vectorises across runs. Blocks
@@ -22,12 +22,9 @@ from llvmlite import ir as llvm_ir
 from numba import types
 from numba.extending import intrinsic
 
-from ..model.signals import eval_program
+from ...model.signals import eval_program
 
 LANES = 16
-
-# controller laws (names in mjftc.control.laws.LAWS)
-LAW_NFTSM, LAW_NTSM, LAW_SMC, LAW_PD = 0, 1, 2, 3
 
 _opts = dict(cache=True, error_model="numpy", nogil=True)
 

@@ -1,4 +1,4 @@
-"""Assembly: a validated :class:`~mjftc.config.Scenario` -> the numerical :class:`Problem`.
+"""Assembly: a validated :class:`~mjftc.scenario.Scenario` -> the numerical :class:`Problem`.
 
 This is where the second stage of validation happens (generator, matrix shapes, expressions,
 initial state sizes, gains), each failure a one-line :class:`~mjftc.errors.ScenarioError`.
@@ -10,56 +10,23 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .config import Scenario
-from .control.laws import ControlParams, control_params
-from .errors import ScenarioError
-from .estimation.gains import ObserverGains, load_gains
-from .model.markov import Generator, ModePath, run_rng
-from .model.plants.quadrotor import STATE_NAMES, STATE_UNITS, QuadrotorParams, attitude_matrices
-from .model.signals import SignalSet, compile_signals
-from .model.system import MarkovJumpSystem, SecondOrderForm
+from ..control import CONTROLLERS, ControllerLaw
+from ..errors import ScenarioError
+from ..estimation.fafe import OBSERVERS
+from ..estimation.gains import ObserverGains, load_gains
+from ..model.markov import Generator, ModePath, run_rng
+from ..model.plants import PLANTS
+from ..model.signals import SignalSet, compile_signals
+from ..model.system import MarkovJumpSystem, SecondOrderForm
+from .schema import Scenario
 
 __all__ = ["Problem", "build_problem", "build_system"]
 
 
-def _stack(M, N: int, name: str) -> np.ndarray:
-    a = np.asarray(M, dtype=float) if M is not None else None
-    if a is None:
-        raise ScenarioError(f"plant.{name}: missing")
-    if a.ndim == 2:
-        a = np.repeat(a[None], N, axis=0)
-    if a.ndim != 3 or a.shape[0] != N:
-        raise ScenarioError(f"plant.{name}: give one matrix for all modes or a list of {N} "
-                            f"matrices (one per mode); got an array of shape {a.shape}")
-    return a
-
-
 def build_system(sc: Scenario) -> MarkovJumpSystem:
-    """The MarkovJumpSystem of a scenario (validates the generator and the matrices)."""
+    """The MarkovJumpSystem of a scenario (validates the generator and the plant section)."""
     gen = Generator(sc.markov.generator, field="markov.generator")
-    N = gen.n_modes
-    pl = sc.plant
-    if pl.kind == "quadrotor":
-        eff = np.asarray(pl.effectiveness, float)
-        if eff.ndim != 2 or eff.shape != (N, 3):
-            raise ScenarioError(f"plant.effectiveness: shape {eff.shape}; need one row of 3 "
-                                f"(roll, pitch, yaw) per mode ({N} modes)")
-        if np.any(eff <= 0) or np.any(eff > 1):
-            raise ScenarioError("plant.effectiveness: entries must be in (0, 1] (1 = healthy)")
-        A, B, C, F = attitude_matrices(QuadrotorParams(pl.mass, pl.gravity, pl.Ix, pl.Iy, pl.Iz),
-                                       eff, pl.measure)
-        names, units = STATE_NAMES, STATE_UNITS
-    else:
-        A = _stack(pl.A, N, "A")
-        B = _stack(pl.B, N, "B")
-        C = _stack(pl.C, N, "C")
-        F = _stack(pl.F, N, "F")
-        n = A.shape[1]
-        names = tuple(pl.states) if pl.states else tuple(f"x{i + 1}" for i in range(n))
-        units = tuple(pl.units) if pl.units else ("",) * n
-        if len(units) != len(names):
-            raise ScenarioError(f"plant.units: {len(units)} units for {len(names)} states")
-    return MarkovJumpSystem(A, B, C, F, gen, tuple(names), tuple(units))
+    return PLANTS.get(sc.plant.kind).system(sc.plant, gen)
 
 
 @dataclass
@@ -70,7 +37,7 @@ class Problem:
     system: MarkovJumpSystem
     signals: SignalSet
     gains: ObserverGains
-    control: ControlParams
+    controller: ControllerLaw
     second_order: SecondOrderForm
     x0: np.ndarray
     xhat0: np.ndarray
@@ -78,6 +45,11 @@ class Problem:
     initial_mode: int  # 0-based
     param_names: list[str] = field(default_factory=list)
     param_values: np.ndarray = field(default_factory=lambda: np.zeros(0))
+
+    @property
+    def xd(self) -> np.ndarray:
+        """The set-point of x1 (``reference.x1``)."""
+        return self.controller.xd
 
     @property
     def Ts(self) -> float:
@@ -142,22 +114,23 @@ def _vec(v, size, where, default=0.0):
 
 def _gains(sc: Scenario, system: MarkovJumpSystem) -> ObserverGains:
     ob = sc.observer
-    zeta = 0.0 if ob.law == "conventional" else ob.zeta
+    law = OBSERVERS.get(ob.law)
+    zeta = law.run_zeta(ob)
     if ob.design == "file":
         g = load_gains(sc.resolve_path(ob.gains_file), system)
-        return g.with_zeta(0.0) if ob.law == "conventional" else g
+        return g if zeta == ob.zeta else g.with_zeta(zeta)
     if ob.design == "lmi":
-        from .design.lmi import design_cached
+        from ..design.lmi import design_cached
 
         g = design_cached(sc, system)
-        return g.with_zeta(0.0) if ob.law == "conventional" else g
-    from .design.cache import cache_get, cache_put, design_key
+        return g if zeta == ob.zeta else g.with_zeta(zeta)
+    from ..design.cache import cache_get, cache_put, design_key
 
     key = design_key(sc, "poles")
     g = cache_get(key, system)
     if g is None:
-        from .design.poles import default_poles, place_observer
-        from .errors import DesignInfeasible
+        from ..design.poles import default_poles, place_observer
+        from ..errors import DesignInfeasible
 
         poles = (ob.poles if ob.poles is not None else
                  default_poles(system.n, system.r, ob.zeta, 1.0 / sc.simulation.control_rate))
@@ -202,7 +175,8 @@ def build_problem(sc: Scenario, gains: ObserverGains | None = None) -> Problem:
         _vec(rz.x0_spread, n, "randomize.x0_spread")
     so = system.second_order()
     xd = _vec(sc.reference.x1, so.k, "reference.x1")
-    ctrl = control_params(sc.controller, so.k, xd)
+    ctrl = CONTROLLERS.get(sc.controller.law)(sc.controller, so, xd)
+    ctrl.kernel_values()  # validates per-axis gains (one per axis or one number)
     if gains is None:
         gains = _gains(sc, system)
     else:

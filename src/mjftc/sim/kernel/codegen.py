@@ -1,14 +1,17 @@
 """The closed-loop kernel, written for the structure of a problem and compiled once per structure.
 
-:mod:`mjftc.sim.kernel_template` is the kernel with its hot sections left out; this module
-writes those sections for one :class:`Structure` (dimensions, control law, RK4 sub-steps,
-and the kind of every matrix entry: zero in every mode, one value in every mode, or
+:mod:`mjftc.sim.kernel.template` is the kernel with its hot sections left out; this module
+writes those sections for one :class:`Structure` (dimensions, the controller laws it
+serves, and the kind of every matrix entry: zero in every mode, one value in every mode, or
 mode-dependent), as straight-line code in one loop over the lanes, and compiles the result
-with numba. The source goes to the kernel cache directory (``$MJFTC_KERNEL_CACHE``, default
-``~/.cache/mjftc/kernels``), named by a hash of the structure, the template and the helper
-kernels, so numba caches its machine code beside it: each structure compiles once per
-machine. Gains, matrices and signals stay run-time arguments: a new gain or plant value
-with the same zero pattern reuses the compiled kernel.
+with numba. The code of each section comes from its component: the observer's
+(:meth:`mjftc.estimation.fafe.FAFEObserver.emit_correct`, ``emit_predict``), each controller
+law's (:meth:`mjftc.control.ControllerLaw.emit`), the linear plant's RK4 (here). The source
+goes to the kernel cache directory (``$MJFTC_KERNEL_CACHE``, default
+``~/.cache/mjftc/kernels``), named by a hash of the source itself and of the helper kernels,
+so numba caches its machine code beside it: each structure compiles once per machine, and
+any change to any emitter names a new file. Gains, matrices and signals stay run-time
+arguments: a new gain or plant value with the same zero pattern reuses the compiled kernel.
 
 The generated sums follow the order of the generic loops of the template (zero, then the
 terms in index order), so each lane computes the same bits in the fused and generic branches
@@ -21,13 +24,14 @@ import functools
 import hashlib
 import importlib.util
 import os
-import re
 import sys
 import tempfile
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
+
+from .args import ARG_NAMES
 
 __all__ = ["Structure", "kernel_for", "kernel_source", "kernel_cache_dir", "is_compiled"]
 
@@ -52,38 +56,33 @@ class Structure:
     nsig_f: int
     nsig_g: int
     kinds: tuple  # per matrix of _MATS: tuple of rows of entry kinds (0, 1, 2)
+    laws: tuple = ()  # controller laws served, by name; the kernel's ``law`` indexes it
+    observer: str = "fafe"  # the observer law whose code the kernel runs
 
     @classmethod
-    def of(cls, *, n, m, r, p, kk, nsig_f, nsig_g, kinds) -> Structure:
+    def of(cls, *, n, m, r, p, kk, nsig_f, nsig_g, kinds, laws, observer="fafe") -> Structure:
         ks = tuple(tuple(tuple(int(v) for v in row) for row in np.asarray(k)) for k in kinds)
-        return cls(int(n), int(m), int(r), int(p), int(kk), int(nsig_f), int(nsig_g), ks)
+        return cls(int(n), int(m), int(r), int(p), int(kk), int(nsig_f), int(nsig_g), ks,
+                   tuple(laws), str(observer))
 
     def kind(self, mat: str) -> tuple:
         return self.kinds[_MATS.index(mat)]
 
     @functools.cached_property
+    def source(self) -> str:
+        return kernel_source(self)
+
+    @functools.cached_property
     def key(self) -> str:
-        h = hashlib.blake2b(digest_size=10)
-        h.update(repr(self).encode())
-        h.update(_code_digest())
-        return h.hexdigest()
-
-
-_DIGEST: list = []
-
-
-def _code_digest() -> bytes:
-    """Of the code a generated kernel is made of (and numba's version): a change to any of
-    them names new kernel files, so a stale compiled kernel is never loaded."""
-    if not _DIGEST:
+        """Hash of the generated source, the helper kernels and numba's version: a change to
+        any of them names new kernel files, so a stale compiled kernel is never loaded."""
         import numba
 
-        h = hashlib.blake2b(digest_size=16)
-        for f in ("kernel_template.py", "kernel.py", "codegen.py"):
-            h.update((Path(__file__).parent / f).read_bytes())
+        h = hashlib.blake2b(digest_size=10)
+        h.update(self.source.encode())
+        h.update((Path(__file__).parent / "lanes.py").read_bytes())
         h.update(numba.__version__.encode())
-        _DIGEST.append(h.digest())
-    return _DIGEST[0]
+        return h.hexdigest()
 
 
 # ------------------------------------------------------------------------------ layout
@@ -95,7 +94,7 @@ def _rows(st: Structure) -> tuple[dict, dict]:
     for name, size in (("X", n), ("XH", n), ("ETAH", r), ("GH", r), ("EY", p), ("UF", m),
                        ("U", m), ("FK", m), ("GK", r), ("ACC", 1), ("NXT", 1), ("TC", 1),
                        ("TE", 1), ("H", 1), ("BU", n), ("XS", nz), ("KST", 4 * n),
-                       ("FRC", 3 * n), ("Z1", kk), ("Z1D", kk), ("Z2", kk)):
+                       ("FRC", 3 * n), ("Z1", kk), ("Z1D", kk)):
         w[name] = o
         o += max(size, 0)
     w["NROWS"] = max(o, 1)
@@ -156,6 +155,40 @@ def _load(e, ind, w, *rows):
             e(f"{var}_{j} = {_w(w, row, j)}", ind)
 
 
+class _Ctx:
+    """What a component's emitter needs: the structure and the helpers above, bound to
+    this kernel's layout (``term``: one matrix entry times a value, None for a structural
+    zero; ``sum``: a sum in the generic loops' order; ``w``: a work-array row of the lane;
+    ``load``: rows into registers)."""
+
+    def __init__(self, st, w, ml):
+        self.st, self._w, self._ml = st, w, ml
+
+    def term(self, mat, i, j, src):
+        return _term(self.st, self._ml, mat, i, j, src)
+
+    def sum(self, e, ind, var, first, terms):
+        _sum(e, ind, var, first, terms)
+
+    def w(self, row, off=0):
+        return _w(self._w, row, off)
+
+    def load(self, e, ind, *rows):
+        _load(e, ind, self._w, *rows)
+
+
+def _observer_law(st):
+    from ...estimation.fafe import OBSERVERS
+
+    return OBSERVERS.get(st.observer)
+
+
+def _law_classes(st):
+    from ...control import CONTROLLERS
+
+    return [CONTROLLERS.get(nm) for nm in st.laws]
+
+
 def _hoist(st, w, ml) -> str:
     e = _Emit()
     for mat, arg in zip(_MATS, ("A", "B", "F", "C", "K", "Phi", "Gu", "Ge", "A21", "A22", "F2",
@@ -166,81 +199,47 @@ def _hoist(st, w, ml) -> str:
                     e(f"kc_{mat}_{i}_{j} = {arg}[0, {i}, {j}]")
     for a in range(st.kk):
         e(f"xd_{a} = xd[{a}]")
-        e(f"k1i_{a} = k1inv[{a}]")
-        e(f"k2_{a} = k2[{a}]")
-        e(f"k2i_{a} = k2inv[{a}]")
-        e(f"ki_{a} = k1i_{a} if law == LAW_NFTSM else 0.0")
-    e("zfl2 = z2floor * z2floor")
-    e("pw3 = 0.5 * (1.0 - pq)")
     return e
 
 
 def _measure(st, w, ml) -> _Emit:
-    n, r, p, kk = st.n, st.r, st.p, st.kk
+    """The observer's correction at the sample, then the control law's errors z1, z1'."""
+    n, kk = st.n, st.kk
+    ctx = _Ctx(st, w, ml)
     e = _Emit()
     e("for q in range(nl):")
     _load(e, 1, w, ("X", "x", n), ("XH", "xh", n))
-    for j in range(n):
-        e(f"d_{j} = x_{j} - xh_{j}", 1)
-    for a in range(p):
-        _sum(e, 1, f"ey_{a}", "0.0", [_term(st, ml, "C", a, j, f"d_{j}") for j in range(n)])
-        e(f"{_w(w, 'EY', a)} = ey_{a}", 1)
-    for i in range(r):
-        _sum(e, 1, f"s_{i}", "0.0", [_term(st, ml, "K", i, j, f"ey_{j}") for j in range(p)])
-        e(f"e_{i} = {_w(w, 'ETAH', i)}", 1)
-        e(f"e_{i} = e_{i} - zeta * s_{i} if kz else e_{i}", 1)
-        e(f"{_w(w, 'ETAH', i)} = e_{i}", 1)
-        e(f"{_w(w, 'GH', i)} = e_{i} + zeta * s_{i}", 1)
+    _observer_law(st).emit_correct(e, 1, ctx)
     for a in range(kk):
         e(f"z1_{a} = xh_{a} - xd_{a}", 1)
         e(f"z1d_{a} = xh_{kk + a}", 1)
-        e(f"z2_{a} = z1d_{a} + chi * z1_{a}", 1)
         e(f"{_w(w, 'Z1', a)} = z1_{a}", 1)
         e(f"{_w(w, 'Z1D', a)} = z1d_{a}", 1)
-        e(f"{_w(w, 'Z2', a)} = z2_{a}", 1)
     return e
 
 
-def _law(law: str, a: int) -> list[str]:
-    """The desired acceleration of axis a, ``ad_a`` (control/laws.py; NOTES.md item 6)."""
-    z1, z1d, z2 = f"z1_{a}", f"z1d_{a}", f"z2_{a}"
-    if law == "pd":
-        return [f"ad_{a} = -kp * {z1} - kd * {z1d}"]
-    if law == "smc":
-        return [f"sm = {z1d} + c_smc * {z1}",
-                f"ad_{a} = (-c_smc * {z1d} - eps * sm - eta * min(1.0, max(-1.0, sm / phi)))"]
-    ki = f"ki_{a}"  # 1/k1 for the NFTSM, 0 for the NTSM (hoisted)
-    return [
-        f"az1 = abs({z1})",
-        f"az2 = abs({z2})",
-        f"p1 = _spow(abs({z1}) + _TINY, gam)",  # |z1|^gamma
-        f"p2 = _spow(abs({z2}) + _TINY, pq)",  # |z2|^(p/q)
-        f"reg = _spow({z2} * {z2} + zfl2, pw3)",  # |z2|_d^(1-p/q), d = z2_floor
-        f"sm = ({z1} + {ki} * math.copysign(p1, {z1}) + k2i_{a} * math.copysign(p2, {z2}))",
-        # |z1|^(gamma-1) = |z1|^gamma / |z1|; |z2|^(2-p/q) = z2^2 / |z2|^(p/q)
-        "pg1 = p1 / az1 if az1 > 1e-200 else 0.0",
-        f"fast = 1.0 + gam * {ki} * pg1",
-        "p22 = (az2 * az2) / p2 if az2 > 1e-200 else 0.0",
-        f"core = math.copysign(p22, {z2}) - chi * {z1} * reg",
-        f"vv = -(k2_{a} / pq) * (core * fast + reg * (eps * sm + eta * min(1.0, max(-1.0, "
-        "sm / phi))))",
-        f"ad_{a} = vv - chi * {z1d}",
-    ]
-
-
 def _control(st, w, ml) -> _Emit:
-    """One lane loop per law (the law is a run-time argument: one compiled kernel serves
-    the four laws of a comparison)."""
+    """One lane loop per distinct law code (the law is a run-time index into ``st.laws``:
+    one compiled kernel serves every packaged law of a comparison). Each branch loads its
+    law's per-axis values, then per axis the law sets ad_a, and the input follows by
+    eqs. (34)-(35) (control/base.py)."""
     n, m, r, kk = st.n, st.m, st.r, st.kk
+    groups: dict[str, list[int]] = {}
+    for idx, law in enumerate(_law_classes(st)):
+        groups.setdefault(law.code_id(), []).append(idx)
     e = _Emit()
-    for cond, law in (("if law == LAW_PD:", "pd"), ("elif law == LAW_SMC:", "smc"),
-                      ("else:", "nftsm")):
-        e(cond)
+    for g, (_, idxs) in enumerate(groups.items()):
+        law = _law_classes(st)[idxs[0]]
+        cond = " or ".join(f"law == {i}" for i in idxs)
+        e(("if " if g == 0 else "elif ") + cond + ":")
+        for j, nm in enumerate(law.kernel_names):
+            for a in range(kk):
+                e(f"v_{nm}_{a} = cvals[{j}, {a}]", 1)
         e("for q in range(nl):", 1)
         _load(e, 2, w, ("XH", "xh", n), ("GH", "gh", r), ("FK", "fk", m), ("Z1", "z1", kk),
-              ("Z1D", "z1d", kk), ("Z2", "z2", kk))
+              ("Z1D", "z1d", kk))
         for a in range(kk):
-            for ln in _law(law, a):
+            for ln in law.emit(a, lambda nm, a=a: f"v_{nm}_{a}"):
                 e(ln, 2)
             terms = []
             for j in range(kk):
@@ -258,20 +257,8 @@ def _control(st, w, ml) -> _Emit:
 
 
 def _observer(st, w, ml) -> _Emit:
-    n, m, r, p = st.n, st.m, st.r, st.p
     e = _Emit()
-    e("for q in range(nl):")
-    _load(e, 1, w, ("XH", "xh", n), ("ETAH", "e", r), ("UF", "uf", m), ("EY", "ey", p))
-    for i in range(n + r):
-        terms = [_term(st, ml, "Phi", i, j, f"xh_{j}") for j in range(n)]
-        terms += [_term(st, ml, "Phi", i, n + j, f"e_{j}") for j in range(r)]
-        terms += [_term(st, ml, "Gu", i, j, f"uf_{j}") for j in range(m)]
-        terms += [_term(st, ml, "Ge", i, j, f"ey_{j}") for j in range(p)]
-        _sum(e, 1, f"z_{i}", "0.0", terms)
-    for i in range(n):
-        e(f"{_w(w, 'XH', i)} = z_{i}", 1)
-    for i in range(r):
-        e(f"{_w(w, 'ETAH', i)} = z_{n + i}", 1)
+    _observer_law(st).emit_predict(e, _Ctx(st, w, ml))
     return e
 
 
@@ -363,7 +350,7 @@ def _diverge(st, w) -> _Emit:
 def kernel_source(st: Structure) -> str:
     """The complete source of the kernel module for structure ``st``."""
     w, ml = _rows(st)
-    head = [f"# generated by mjftc.sim.codegen for {st!r}"]
+    head = [f"# generated by mjftc.sim.kernel.codegen for {st!r}"]
     head += [f"O_{k} = {v}" for k, v in w.items() if k != "NROWS"] + [f"NROWS = {w['NROWS']}"]
     head += [f"M_{k.upper()} = {v}" for k, v in ml.items() if k != "NML"]
     head += [f"NML = {ml['NML']}"]
@@ -371,16 +358,12 @@ def kernel_source(st: Structure) -> str:
               "MEASURE": _measure(st, w, ml), "CONTROL": _control(st, w, ml),
               "OBSERVER": _observer(st, w, ml), "PLANT": _plant(st, w, ml),
               "DIVERGE": _diverge(st, w)}
-    tmpl = (Path(__file__).parent / "kernel_template.py").read_text()
-    # _block takes run_kernel's arguments (written, and documented, once: run_kernel's)
-    i = tmpl.index("def run_kernel(\n") + len("def run_kernel(\n")
-    params = tmpl[i:tmpl.index("\n):\n", i) + 1]
-    names = [a.strip() for a in re.sub(r"#[^\n]*", "", params).split(",") if a.strip()]
-    args = _Emit()
-    for k in range(0, len(names), 8):
-        args(", ".join(names[k:k + 8]) + ",")
+    tmpl = (Path(__file__).parent / "template.py").read_text()
+    params = _Emit()
+    for k in range(0, len(ARG_NAMES), 8):
+        params(", ".join(ARG_NAMES[k:k + 8]) + ",")
     blocks["PARAMS"] = params
-    blocks["ARGS"] = args
+    blocks["ARGS"] = params
     out = []
     for line in tmpl.splitlines(keepends=True):
         s = line.strip()
@@ -422,11 +405,11 @@ def kernel_for(st: Structure):
     path = _path(st)
     if not path.exists():
         try:
-            _write(path, kernel_source(st))
+            _write(path, st.source)
         except OSError:  # an unwritable cache directory
             path = _fallback(path)
             if not path.exists():
-                _write(path, kernel_source(st))
+                _write(path, st.source)
     name = f"mjftc_kernel_{key}"
     spec = importlib.util.spec_from_file_location(name, path)
     mod = importlib.util.module_from_spec(spec)

@@ -1,0 +1,103 @@
+"""The closed-loop kernel's arguments, as one named object.
+
+:class:`KernelArgs` is the kernel's signature written once: the generator
+(:mod:`.codegen`) writes the compiled function's parameter list from its fields, in this
+order, and the engine fills it by name (:func:`mjftc.sim.engine.simulate_problem`). Arrays
+that vary per run have the run index last (lanes innermost).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass
+
+import numpy as np
+
+__all__ = ["KernelArgs", "ARG_NAMES"]
+
+
+@dataclass(frozen=True)
+class KernelArgs:
+    """Everything one call of the compiled kernel reads and writes."""
+
+    # plant (17), stacked per mode
+    A: np.ndarray  # (N, n, n)
+    B: np.ndarray  # (N, n, m)
+    F: np.ndarray  # (N, n, r)
+    C: np.ndarray  # (N, p, n)
+    # observer (26), (28): z = [xhat; eta] discretised (estimation/adaptive.py)
+    Phi: np.ndarray  # (N, n+r, n+r)
+    Gu: np.ndarray  # (N, n+r, m)
+    Ge: np.ndarray  # (N, n+r, p)
+    K: np.ndarray  # (N, r, p), Lambda T_i
+    zeta: float
+    # controller: the law's index in the structure's laws, the second-order form (29),
+    # the set-point and the law's per-axis values (len(kernel_names), k)
+    law: int
+    A21: np.ndarray  # (N, k, k)
+    A22: np.ndarray  # (N, k, k)
+    B2pinv: np.ndarray  # (N, m, k)
+    F2: np.ndarray  # (N, k, r)
+    xd: np.ndarray  # (k,)
+    cvals: np.ndarray  # (len(kernel_names), k)
+    # signals: compiled programs, channel slices, per-run parameters (P, R), and, when no
+    # signal depends on a per-run parameter, their table on the half-step grid j Ts / (2 S):
+    # tab_g (2 S (K + 1) + 1, r), tab_f (2 S (K + 1) + 1, m)
+    code: np.ndarray
+    consts: np.ndarray
+    starts: np.ndarray
+    cstarts: np.ndarray
+    g0: int
+    g1: int
+    f0: int
+    f1: int
+    params: np.ndarray
+    per_run_signals: bool
+    tab_g: np.ndarray
+    tab_f: np.ndarray
+    # mode paths, ragged: times/modes of run q are [path_off[q], path_off[q + 1])
+    path_t: np.ndarray
+    path_m: np.ndarray
+    path_off: np.ndarray
+    # initial conditions (n, R), (n, R), (r, R): eta_0 = ghat_0 (e_y(0) term added at k = 0)
+    x0: np.ndarray
+    xhat0: np.ndarray
+    ghat0: np.ndarray
+    # time grid
+    Ts: float
+    nsteps: int
+    S: int
+    rec_every: int
+    bound: float
+    # outputs, (nrec, R) and (nrec, dim, R); the engine hands out (R, nrec, dim) views
+    o_mode: np.ndarray
+    o_x: np.ndarray
+    o_xhat: np.ndarray
+    o_g: np.ndarray
+    o_ghat: np.ndarray
+    o_u: np.ndarray
+    status: np.ndarray  # (R,) 0 ok, 1 diverged
+    div_step: np.ndarray
+    div_state: np.ndarray
+    # kind of each matrix entry over the modes (int8): 0 zero in every mode, 1 the same
+    # value in every mode, 2 varying (lanes._madd)
+    kA: np.ndarray
+    kB: np.ndarray
+    kF: np.ndarray
+    kC: np.ndarray
+    kK: np.ndarray
+    kPhi: np.ndarray
+    kGu: np.ndarray
+    kGe: np.ndarray
+    kA21: np.ndarray
+    kA22: np.ndarray
+    kF2: np.ndarray
+    kB2: np.ndarray
+
+    def values(self) -> tuple:
+        """The fields in signature order (what the compiled function is called with)."""
+        return tuple(getattr(self, f) for f in ARG_NAMES)
+
+
+#: the kernel's parameters, in order
+ARG_NAMES: tuple[str, ...] = tuple(f.name for f in dataclasses.fields(KernelArgs))
