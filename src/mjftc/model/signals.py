@@ -150,7 +150,9 @@ def compile_piecewise(pieces, where, signals, params) -> Program:
     """Compile a signal: an expression, or a list of ``{until, expr}`` pieces.
 
     Piece k holds for ``until_{k-1} <= t < until_k``; the last piece has no ``until`` and holds
-    to the end of the horizon. Encoded as nested selects, right-continuous at the breaks.
+    to the end of the horizon. Encoded as nested selects, right-continuous at the breaks; an
+    evaluation with ``left`` takes the piece ending at a break (the left limit there: what
+    an integration step that ends on the break must see).
     """
     if not isinstance(pieces, list):
         return _compile_expr(pieces, where, signals, params)
@@ -213,8 +215,20 @@ class SignalSet:
         bounds = tuple((name, sl.start, sl.stop) for name, sl in sorted(self.channels.items()))
         return (self.code, self.consts, self.starts, self.cstarts, repr(bounds))
 
-    def evaluate(self, channel: str, t, params=None) -> np.ndarray:
-        """Values of ``channel`` at times ``t``: array (len(t), dim).
+    def breaks(self) -> np.ndarray:
+        """Sorted distinct times where a piece of some channel component ends (its
+        ``until``): where a signal may jump. The engine splits integration steps there."""
+        out = set()
+        for j in range(len(self.starts) - 1):
+            c = self.code[2 * self.starts[j]:2 * self.starts[j + 1]].reshape(-1, 2)
+            for k in range(2, len(c)):
+                if c[k, 0] == OP_LT and c[k - 1, 0] == OP_CONST and c[k - 2, 0] == OP_TIME:
+                    out.add(float(self.consts[self.cstarts[j] + c[k - 1, 1]]))
+        return np.array(sorted(out), dtype=float)
+
+    def evaluate(self, channel: str, t, params=None, left: bool = False) -> np.ndarray:
+        """Values of ``channel`` at times ``t``: array (len(t), dim); with ``left``, the left
+        limits (the piece that ends at a break; elsewhere the same values).
 
         Identical component programs (e.g. the same signal on three axes) run once.
         """
@@ -232,7 +246,7 @@ class SignalSet:
             first[key] = j
             col = np.empty((t.size, 1))
             eval_programs(self.code, self.consts, self.starts, self.cstarts, j, j + 1, t, prm,
-                          col)
+                          col, bool(left))
             out[:, j - sl.start] = col[:, 0]
         return out
 
@@ -323,10 +337,11 @@ def _func1(fid, a):
 
 
 @numba.njit(cache=True, error_model="numpy")
-def eval_program(code, consts, start, stop, cstart, t, params, stack):
+def eval_program(code, consts, start, stop, cstart, t, params, stack, left=False):
     """Run one compiled program (pairs ``code[2*start:2*stop]``) at time ``t``.
 
     ``stack`` is caller-provided work space of length ``STACK`` (no allocation per call).
+    ``left``: at a break ``t == until`` take the piece that ends there (the left limit).
     """
     sp = 0
     for k in range(start, stop):
@@ -365,8 +380,8 @@ def eval_program(code, consts, start, stop, cstart, t, params, stack):
                 r = a / b
             elif op == OP_POW:
                 r = a**b
-            elif op == OP_LT:
-                r = 1.0 if a < b else 0.0
+            elif op == OP_LT:  # only piece selection: t < until (t <= until for the left limit)
+                r = 1.0 if (a < b) or (left and a == b) else 0.0
             else:  # OP_FUNC2
                 if arg == 0:
                     r = min(a, b)
@@ -379,10 +394,10 @@ def eval_program(code, consts, start, stop, cstart, t, params, stack):
 
 
 @numba.njit(cache=True, error_model="numpy")
-def eval_programs(code, consts, starts, cstarts, first, last, t, params, out):
+def eval_programs(code, consts, starts, cstarts, first, last, t, params, out, left=False):
     """Evaluate programs ``first..last-1`` at each time ``t[i]`` into ``out[i, :]``."""
     stack = np.empty(STACK)
     for i in range(t.size):
         for j in range(first, last):
             out[i, j - first] = eval_program(code, consts, starts[j], starts[j + 1],
-                                             cstarts[j], t[i], params, stack)
+                                             cstarts[j], t[i], params, stack, left)

@@ -118,6 +118,20 @@ def _observer(problem: Problem):
     return Phi, Gu, Ge, Kg
 
 
+def _snap_to_breaks(t: np.ndarray, breaks: np.ndarray, tol: float) -> np.ndarray:
+    """``t`` with every entry within ``tol`` of a signal break replaced by the break: the
+    grid's left-limit table then takes the piece ending there even where the grid time
+    is a rounding off the break (the kernel's steps end on the break itself)."""
+    if breaks.size == 0:
+        return t
+    i = np.clip(np.searchsorted(breaks, t), 1, breaks.size) - 1
+    out = t.copy()
+    for j in (i, np.minimum(i + 1, breaks.size - 1)):
+        near = np.abs(breaks[j] - t) <= tol
+        out[near] = breaks[j][near]
+    return out
+
+
 def kernel_cached(problem: Problem) -> bool:
     """Whether the kernel of ``problem``'s structure is compiled (loaded or in numba's disk
     cache). It compiles once per structure and machine, about a minute on this kind of
@@ -179,17 +193,21 @@ def simulate_problem(
     dstep = np.empty(R, np.int64)
     dstate = np.empty(R, np.int64)
     s = problem.signals
+    breaks = s.breaks()
+    brk = np.append(breaks[breaks > 0], np.inf)
     if problem.per_run_signals:
-        tab_g = tab_f = np.zeros((1, 1))
+        tab_g = tab_f = tab_gl = tab_fl = np.zeros((1, 1))
     else:  # time-only signals, tabulated once on the half-step grid, shared by all runs
         prm0 = prm[:, 0] if R else np.zeros(P)
 
         def table():
             tj = np.arange(2 * S * (K + 1) + 1) * (0.5 * Ts / S)
-            return (np.ascontiguousarray(s.evaluate("g", tj, prm0)),
-                    np.ascontiguousarray(s.evaluate("f", tj, prm0)))
+            tl = _snap_to_breaks(tj, breaks, 1e-9 * Ts / S)
+            return tuple(np.ascontiguousarray(s.evaluate(ch, tt, prm0, left=lf))
+                         for ch, tt, lf in (("g", tj, False), ("f", tj, False),
+                                            ("g", tl, True), ("f", tl, True)))
 
-        tab_g, tab_f = _memo("signals", (*s.content(), prm0, Ts, K, S), table)
+        tab_g, tab_f, tab_gl, tab_fl = _memo("signals", (*s.content(), prm0, Ts, K, S), table)
     st, kinds = structure(problem, (Phi, Gu, Ge, Kg))
     run_kernel = kernel_for(st)
     ctrl = problem.controller
@@ -200,7 +218,7 @@ def simulate_problem(
         code=s.code, consts=s.consts, starts=s.starts, cstarts=s.cstarts,
         g0=s.channels["g"].start, g1=s.channels["g"].stop, f0=s.channels["f"].start,
         f1=s.channels["f"].stop, params=prm, per_run_signals=problem.per_run_signals,
-        tab_g=tab_g, tab_f=tab_f, path_t=pt, path_m=pm, path_off=poff,
+        tab_g=tab_g, tab_f=tab_f, tab_gl=tab_gl, tab_fl=tab_fl, brk=brk, path_t=pt, path_m=pm, path_off=poff,
         x0=np.ascontiguousarray(x0), xhat0=xh0, ghat0=gh0, Ts=Ts, nsteps=K, S=S,
         rec_every=int(record_every), bound=float(problem.scenario.simulation.divergence_bound),
         o_mode=o_mode, o_x=o_x, o_xhat=o_xh, o_g=o_g, o_ghat=o_gh, o_u=o_u, status=status,

@@ -42,7 +42,9 @@ class KernelArgs:
     cvals: np.ndarray  # (len(kernel_names), k)
     # signals: compiled programs, channel slices, per-run parameters (P, R), and, when no
     # signal depends on a per-run parameter, their table on the half-step grid j Ts / (2 S):
-    # tab_g (2 S (K + 1) + 1, r), tab_f (2 S (K + 1) + 1, m)
+    # tab_g (2 S (K + 1) + 1, r), tab_f (2 S (K + 1) + 1, m), and of their left limits
+    # (tab_gl, tab_fl: what a step ending there sees; equal but at a break); brk: the times
+    # in (0, horizon] where a signal's piece ends, sorted, then +inf
     code: np.ndarray
     consts: np.ndarray
     starts: np.ndarray
@@ -55,6 +57,9 @@ class KernelArgs:
     per_run_signals: bool
     tab_g: np.ndarray
     tab_f: np.ndarray
+    tab_gl: np.ndarray
+    tab_fl: np.ndarray
+    brk: np.ndarray
     # mode paths, ragged: times/modes of run q are [path_off[q], path_off[q + 1])
     path_t: np.ndarray
     path_m: np.ndarray

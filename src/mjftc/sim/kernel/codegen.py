@@ -278,12 +278,13 @@ def _plant(st, w, ml) -> _Emit:
     # once, outside the lane loop, as the generic branch forms it)
     e("jt = 2 * S * k + 2 * st", 1)
     for sx in range(3):
+        lt = "l" if sx == 2 else ""  # a sub-step's end: the left limits
         for c in range(st.nsig_f):
             if any(kB[i][c] for i in range(n)):
-                e(f"tf_{sx}_{c} = tab_f[jt + {sx}, {c}]", 1)
+                e(f"tf_{sx}_{c} = tab_f{lt}[jt + {sx}, {c}]", 1)
         for c in range(st.nsig_g):
             if any(kF[i][c] for i in range(n)):
-                e(f"tg_{sx}_{c} = tab_g[jt + {sx}, {c}]", 1)
+                e(f"tg_{sx}_{c} = tab_g{lt}[jt + {sx}, {c}]", 1)
         for i in range(n):
             for c in range(st.nsig_f):
                 if kB[i][c] == 1:

@@ -187,7 +187,8 @@ def _load_lane(q, md, A, B, F, C, K, Phi, Gu, Ge, A21, A22, F2, B2pinv,
 
 
 @numba.njit(**_opts)
-def _eval_signals(code, consts, starts, cstarts, first, last, t, params, out, j, stack):
+def _eval_signals(code, consts, starts, cstarts, first, last, t, params, out, j, stack,
+                  left=False):
     for c in range(first, last):
         out[j, c - first] = eval_program(code, consts, starts[c], starts[c + 1], cstarts[c], t,
-                                         params, stack)
+                                         params, stack, left)

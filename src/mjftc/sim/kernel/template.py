@@ -107,6 +107,7 @@ def _block(
     ptr = np.empty(L, np.int64)
     pend = np.empty(L, np.int64)  # end of the lane's path in path_t
     alive = np.ones(L, np.bool_)
+    ibk = np.zeros(L, np.int64)  # the lane's next signal break: brk[ibk[q]] (inf: none)
     okv = np.empty(L, np.bool_)
     sg = np.empty((1, max(nsig_g, 1)))
     sf = np.empty((1, max(nsig_f, 1)))
@@ -160,7 +161,7 @@ def _block(
                 _eval_signals(code, consts, starts, cstarts, f0, f1, t + 0.5 * Ts, prm,
                               sf3, 1, stack)
                 _eval_signals(code, consts, starts, cstarts, f0, f1, t + Ts, prm, sf3, 2,
-                              stack)
+                              stack, True)
                 for c in range(nsig_g):
                     gk[c, q] = sg[0, c]
                 for c in range(nsig_f):
@@ -173,7 +174,7 @@ def _block(
                     gk[c, q] = v
             for c in range(nsig_f):
                 v = (tab_f[base, c] + 4.0 * tab_f[base + S, c]
-                     + tab_f[base + 2 * S, c]) / 6.0
+                     + tab_fl[base + 2 * S, c]) / 6.0
                 for q in range(nl):
                     fk[c, q] = v
         # ---- 1. output error e_y = C_i (x - xhat) and ghat_k = eta_k + zeta K_i e_y,k
@@ -228,7 +229,9 @@ def _block(
             nbusy = 0
             nreg = 0
             for q in range(nl):
-                tq = min(nxt[q], tend)
+                # a segment ends at the lane's next switch, the step's end, or the next
+                # break of a signal (so no RK4 stage straddles a jump)
+                tq = min(min(nxt[q], tend), brk[ibk[q]])
                 te[q] = tq
                 h[q] = (tq - tc[q]) / S
                 nbusy += 1 if tq > tc[q] else 0
@@ -241,6 +244,7 @@ def _block(
                 #@PLANT
                 for q in range(nl):
                     tc[q] = te[q]
+                    ibk[q] += 1 if te[q] >= brk[ibk[q]] else 0
                 continue
             for i in range(n):
                 for q in range(nl):
@@ -264,21 +268,28 @@ def _block(
                             continue
                         if regular:
                             jt = 2 * S * k + 2 * st + sidx
+                            # the sub-step's end: the left limit (lt: table of them)
+                            ltf = tab_fl if sidx == 2 else tab_f
+                            ltg = tab_gl if sidx == 2 else tab_g
                             for i in range(n):
                                 v = 0.0
                                 for c in range(nsig_f):
                                     if kB[i, c]:
-                                        v += B[md, i, c] * tab_f[jt, c]
+                                        v += B[md, i, c] * ltf[jt, c]
                                 for c in range(nsig_g):
                                     if kF[i, c]:
-                                        v += F[md, i, c] * tab_g[jt, c]
+                                        v += F[md, i, c] * ltg[jt, c]
                                 frc[sidx, i, q] = bu[i, q] + v
                             continue
                         ts_ = tc[q] + (st + 0.5 * sidx) * h[q]
+                        # a sub-step's end sees the left limit of the signals, and the last
+                        # one ends exactly at the segment's end (a break may be there)
+                        left = sidx == 2
+                        ts_ = min(ts_, te[q]) if left else ts_
                         _eval_signals(code, consts, starts, cstarts, g0, g1, ts_, prm,
-                                      sg, 0, stack)
+                                      sg, 0, stack, left)
                         _eval_signals(code, consts, starts, cstarts, f0, f1, ts_, prm,
-                                      sf, 0, stack)
+                                      sf, 0, stack, left)
                         for i in range(n):
                             v = bu[i, q]
                             for j2 in range(nsig_f):
@@ -307,6 +318,7 @@ def _block(
                                                    + 2.0 * kst[2, i, q] + kst[3, i, q])
             for q in range(nl):
                 tc[q] = te[q]
+                ibk[q] += 1 if te[q] >= brk[ibk[q]] else 0
         # a switch exactly at t_{k+1} holds from t_{k+1} on (right-continuous path)
         nsw = 0
         for q in range(nl):
