@@ -1,27 +1,51 @@
-"""Atomic file output: a failed command leaves no half-written result behind."""
+"""Atomic file output: a failed command leaves no half-written result behind.
+
+Temporary files and directories are made with ``os.open(..., 0o666)`` and
+``os.mkdir(..., 0o777)`` under a random name, so the kernel applies the process's umask (and
+a directory's default ACL) exactly as for ``open`` and ``mkdir``: the results get the
+permissions the user expects without the library reading or setting the umask
+(``tempfile``'s are private, 0600 and 0700, which the rename would carry over).
+"""
 
 from __future__ import annotations
 
 import contextlib
 import os
+import secrets
 import shutil
-import tempfile
 from pathlib import Path
 
 __all__ = ["atomic_write_text", "atomic_write_bytes", "staged_dir", "staging_dir"]
 
-# the process's umask, read once (os.umask can only be read by setting it)
-_UMASK = os.umask(0o22)
-os.umask(_UMASK)
+_ATTEMPTS = 100  # random names tried before giving up (as tempfile does)
+_O_FILE = os.O_RDWR | os.O_CREAT | os.O_EXCL | getattr(os, "O_NOFOLLOW", 0) \
+    | getattr(os, "O_BINARY", 0)
+
+
+def _names(parent: Path, prefix: str, suffix: str):
+    for _ in range(_ATTEMPTS):
+        yield Path(parent) / f"{prefix}{secrets.token_hex(6)}{suffix}"
+    raise FileExistsError(f"no unused temporary name {prefix}*{suffix} in {parent}")
 
 
 def staging_dir(out: Path) -> Path:
     """A new empty directory beside ``out``, to be renamed onto it, with the permissions
-    of a directory made by mkdir (tempfile's are private, 0700, which the rename would
-    carry over to the user's result)."""
-    tmp = Path(tempfile.mkdtemp(prefix=f".{out.name}.", suffix=".staging", dir=out.parent))
-    os.chmod(tmp, 0o777 & ~_UMASK)
-    return tmp
+    of a directory made by mkdir (the umask applies)."""
+    for tmp in _names(out.parent, f".{out.name}.", ".staging"):
+        try:
+            os.mkdir(tmp, 0o777)
+        except FileExistsError:
+            continue
+        return tmp
+
+
+def _temp_file(path: Path) -> tuple[int, Path]:
+    """A new file beside ``path``, open for writing, with the permissions open() gives."""
+    for tmp in _names(path.parent, f".{path.name}.", ".tmp"):
+        try:
+            return os.open(tmp, _O_FILE, 0o666), tmp
+        except FileExistsError:
+            continue
 
 
 def atomic_write_bytes(path: Path, data: bytes, durable: bool = True) -> None:
@@ -33,9 +57,8 @@ def atomic_write_bytes(path: Path, data: bytes, durable: bool = True) -> None:
     whole store first, 0.6 s at 10^4 runs (measured)."""
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+    fd, tmp = _temp_file(path)
     try:
-        os.chmod(tmp, 0o666 & ~_UMASK)  # as open() would create it, not tempfile's 0600
         with os.fdopen(fd, "wb") as fh:
             fh.write(data)
             fh.flush()
