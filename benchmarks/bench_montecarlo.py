@@ -44,14 +44,16 @@ def campaign(N: int, workers: int, repeats: int = 1) -> dict:
 
 
 def phases(N: int = 10_000) -> dict:
-    """Where a campaign's wall time goes: run_campaign in this process (the in-process
+    """Where a campaign's wall time goes: the campaign of ``mjftc montecarlo``
+    (run_campaign_with_figures) in this process (the in-process
     executor: one chunk thread per core), with wall-clock timers around its parts. The
     chunks run in two threads, concurrently with the writes of the main thread, so the parts
     add up to more than the wall time (the chunk parts are summed over both threads)."""
     import collections
 
-    import mjftc.campaign.montecarlo as M
+    import mjftc.campaign.runner as M
     import mjftc.campaign.storage as st
+    import mjftc.report.campaign_figures as F
     import mjftc.sim.engine as E
 
     acc: dict = collections.defaultdict(float)
@@ -84,11 +86,11 @@ def phases(N: int = 10_000) -> dict:
              timed(M, "chunk_arrays", "  of which the chunk's metrics and norms"),
              timed(st, "write_chunk", "store writes (main thread)"),
              timed(M, "summarize", "summary.json"),
-             timed(M, "write_figures", "figures")]
+             timed(F, "write_figures", "figures")]
     E.kernel_for = kernel_timed
     out = Path(tempfile.mkdtemp(prefix="bench_ph_")) / "mc"
     t0 = time.perf_counter()
-    M.run_campaign("paper", out, runs=N, workers=1)
+    F.run_campaign_with_figures("paper", out, runs=N, workers=1)
     wall = time.perf_counter() - t0
     for mod, name, f in saved:
         setattr(mod, name, f)

@@ -22,7 +22,7 @@ import scipy.linalg
 import xarray as xr
 from conftest import matrices_scenario
 
-from mjftc.campaign.montecarlo import run_campaign
+from mjftc.campaign.runner import run_campaign
 from mjftc.config import dump_scenario
 from mjftc.errors import UsageError
 from mjftc.setup import build_problem
@@ -65,7 +65,7 @@ def _stores_equal(a: Path, b: Path):
 def linear_campaign(tmp_path_factory):
     out = tmp_path_factory.mktemp("lin") / "mc"
     sc = _linear()
-    s = run_campaign(sc, out, runs=3000, chunk=500, workers=2, figures=False)
+    s = run_campaign(sc, out, runs=3000, chunk=500, workers=2)
     return sc, out, s
 
 
@@ -167,8 +167,8 @@ def test_run_alone_equals_run_in_batch(which):
 
 def test_chunk_size_and_workers_do_not_change_the_store(tmp_path):
     sc = _linear(horizon=0.4)
-    run_campaign(sc, tmp_path / "a", runs=150, chunk=7, workers=1, figures=False)
-    run_campaign(sc, tmp_path / "b", runs=150, chunk=64, workers=2, figures=False)
+    run_campaign(sc, tmp_path / "a", runs=150, chunk=7, workers=1)
+    run_campaign(sc, tmp_path / "b", runs=150, chunk=64, workers=2)
     _stores_equal(tmp_path / "a", tmp_path / "b")
 
 
@@ -211,9 +211,8 @@ def dask_cluster():
 
 def test_dask_executor_matches_local(tmp_path, dask_cluster):
     sc = _linear(horizon=0.4)
-    run_campaign(sc, tmp_path / "local", runs=90, chunk=20, workers=1, figures=False)
-    run_campaign(sc, tmp_path / "dask", runs=90, chunk=20, scheduler=dask_cluster,
-                 figures=False)
+    run_campaign(sc, tmp_path / "local", runs=90, chunk=20, workers=1)
+    run_campaign(sc, tmp_path / "dask", runs=90, chunk=20, scheduler=dask_cluster)
     _stores_equal(tmp_path / "local", tmp_path / "dask")
 
 
@@ -295,7 +294,7 @@ def test_ctrl_c_stops_cleanly_keeps_chunks_and_resumes(tmp_path, workers):
 def test_resume_with_other_scenario_or_seed_is_refused(tmp_path):
     sc = _linear(horizon=0.2)
     out = tmp_path / "mc"
-    run_campaign(sc, out, runs=20, chunk=10, figures=False)
+    run_campaign(sc, out, runs=20, chunk=10)
     before = (out / "ledger.json").read_text()
     with pytest.raises(UsageError, match="seed"):
         run_campaign(sc, out, runs=20, seed=99, resume=True)
@@ -354,11 +353,11 @@ def test_time_blocks_do_not_change_store_or_summary(tmp_path, monkeypatch):
     import mjftc.campaign.storage as st
 
     sc = _linear(horizon=0.4)
-    run_campaign(sc, tmp_path / "a", runs=150, chunk=40, workers=1, figures=False)
+    run_campaign(sc, tmp_path / "a", runs=150, chunk=40, workers=1)
     za = json.loads((tmp_path / "a" / "ledger.json").read_text())["layout"]
     assert st.CampaignLayout.from_json(za).time_chunk == za["n_time"]  # one block by default
     monkeypatch.setattr(st, "BLOCK_MEMORY", 150 * 6 * 8 * 7)  # 7 record times per block
-    run_campaign(sc, tmp_path / "b", runs=150, chunk=40, workers=1, figures=False)
+    run_campaign(sc, tmp_path / "b", runs=150, chunk=40, workers=1)
     import zarr
 
     zb = zarr.open_group(str(tmp_path / "b" / "campaign.zarr"), mode="r")
@@ -367,7 +366,7 @@ def test_time_blocks_do_not_change_store_or_summary(tmp_path, monkeypatch):
 
 
 def test_percentile_bands_equal_numpy_nanpercentile():
-    from mjftc.campaign.montecarlo import _percentile_bands
+    from mjftc.analysis.statistics import _percentile_bands
 
     rng = np.random.default_rng(3)
     a = rng.standard_normal((501, 40))

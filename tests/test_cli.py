@@ -215,7 +215,7 @@ def test_system_not_in_second_order_form_is_one_clear_line(tmp_path):
 def test_batch_metrics_equal_per_run_definitions(paper):
     """Vectorised metrics over runs against the scalar definitions, run by run, including a
     diverged run (NaN tail)."""
-    from mjftc.metrics import batch_metrics, rms, settling_time
+    from mjftc.analysis.metrics import batch_metrics, rms, settling_time
     from mjftc.setup import build_problem
     from mjftc.sim.engine import simulate_problem
 

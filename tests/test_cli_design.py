@@ -8,7 +8,7 @@ import pytest
 import typer
 from typer.testing import CliRunner
 
-from mjftc.cli_design import register
+from mjftc.cli.design import register
 
 runner = CliRunner()
 

@@ -1,4 +1,5 @@
-"""mjftc.compare: one identical mode path, claims from the runs, CLI bad input."""
+"""Comparisons (mjftc.analysis, mjftc.report): one identical mode path, claims from the runs,
+CLI bad input."""
 
 import subprocess
 import sys
@@ -6,9 +7,12 @@ import sys
 import numpy as np
 import pytest
 
+from mjftc.analysis.claims import Claim, evaluate_claims
+from mjftc.analysis.comparison import run_comparison
 from mjftc.api import prepare
-from mjftc.compare import Claim, evaluate_claims, reproduce_comparisons, run_comparison, summary_md
 from mjftc.config import scenario_from_dict
+from mjftc.report.comparison import summary_md
+from mjftc.report.reproduce import reproduce_comparisons
 
 
 @pytest.fixture(scope="module")
@@ -164,7 +168,7 @@ def test_cli_writes_everything(tmp_path):
 def test_eso_observer_is_designed_for_zeta_zero(paper):
     """'eso' is the extended-state observer designed on its own (zeta = 0), unlike
     'conventional' (the FAFE's gains with zeta set to 0)."""
-    from mjftc.compare import run_comparison
+    from mjftc.analysis.comparison import run_comparison
 
     vs = run_comparison(paper, ["fafe", "conventional", "eso"], ["pd"], 1, horizon=0.5)
     g = {v.observer: v.result.problem.gains for v in vs}

@@ -1,4 +1,4 @@
-"""Metric functions (mjftc.metrics and mjftc.compare) against analytic signals."""
+"""Metric functions (mjftc.analysis.metrics, .comparison and .tuning) against analytic signals."""
 
 import math
 
@@ -7,8 +7,16 @@ import pytest
 from scipy.integrate import solve_ivp
 from scipy.optimize import brentq
 
-from mjftc.compare import fault_onsets, segment_response_time, sliding_time, tune_baselines
-from mjftc.metrics import iae, ise, overshoot, response_time, settling_time, total_variation
+from mjftc.analysis.comparison import fault_onsets, segment_response_time
+from mjftc.analysis.metrics import (
+    iae,
+    ise,
+    overshoot,
+    response_time,
+    settling_time,
+    total_variation,
+)
+from mjftc.analysis.tuning import sliding_time, tune_baselines
 
 DT = 1e-4
 

@@ -132,7 +132,7 @@ def parse_scheduler_address(address: str) -> str:
     """Validate ``[protocol://]host:port``; returns the address with ``tcp://`` by default."""
     m = _ADDR.match(address.strip())
     if not m or not 0 < int(m.group(3)) < 65536:
-        raise UsageError(f"--scheduler {address!r}: malformed address; give host:port or "
+        raise UsageError(f"scheduler={address!r}: malformed address; give host:port or "
                          "tcp://host:port, e.g. tcp://127.0.0.1:8786")
     proto = m.group(1) or "tcp"
     return f"{proto}://{m.group(2)}:{int(m.group(3))}"
@@ -146,8 +146,8 @@ class DaskExecutor:
         try:
             from dask.distributed import Client
         except ImportError:  # pragma: no cover
-            raise UsageError("--scheduler needs dask[distributed]; install mjftc[cluster]") \
-                from None
+            raise UsageError(f"scheduler={address!r}: needs dask[distributed]; install "
+                             "mjftc[cluster]") from None
         import logging
 
         for name in ("distributed", "distributed.client", "distributed.comm"):
@@ -155,11 +155,11 @@ class DaskExecutor:
         try:
             self.client = Client(addr, timeout=timeout, set_as_default=False)
         except (OSError, TimeoutError) as exc:
-            raise UsageError(f"--scheduler {address}: unreachable ({type(exc).__name__} "
+            raise UsageError(f"scheduler={address}: unreachable ({type(exc).__name__} "
                              f"within {timeout:g} s); start one with 'dask scheduler' and "
                              "'dask worker ADDRESS', or check the address") from None
         except (ValueError, TypeError) as exc:
-            raise UsageError(f"--scheduler {address!r}: malformed address ({exc}); give "
+            raise UsageError(f"scheduler={address!r}: malformed address ({exc}); give "
                              "tcp://host:port") from None
         nw = len(self.client.scheduler_info().get("workers", {}))
         self.description = f"Dask scheduler {addr} ({nw} worker(s))"

@@ -150,10 +150,10 @@ def open_ledger(out: Path) -> Ledger:
         return Ledger(p, d["scenario_hash"], int(d["seed"]), CampaignLayout.from_json(d["layout"]),
                       set(int(c) for c in d["completed"]))
     except FileNotFoundError:
-        raise UsageError(f"--out {out}: not a campaign directory (no {LEDGER_NAME}); give the "
+        raise UsageError(f"out={out}: not a campaign directory (no {LEDGER_NAME}); give the "
                          "directory of an earlier 'mjftc montecarlo' run or a new one") from None
     except (ValueError, KeyError, TypeError):
-        raise UsageError(f"--out {out}: {LEDGER_NAME} is unreadable or of another format; "
+        raise UsageError(f"out={out}: {LEDGER_NAME} is unreadable or of another format; "
                          "start a new campaign in another directory") from None
 
 

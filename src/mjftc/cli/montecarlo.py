@@ -1,11 +1,21 @@
-"""``mjftc montecarlo``: chunked, resumable Monte Carlo campaigns (local processes or Dask)."""
+"""``mjftc montecarlo``: chunked, resumable Monte Carlo campaigns (local processes or Dask):
+the campaign (:mod:`mjftc.campaign.runner`), then its figures
+(:mod:`mjftc.report.campaign_figures`)."""
 
+from __future__ import annotations
 
 import sys
 from pathlib import Path
 from typing import Annotated
 
 import typer
+
+from .common import Scenario_, compile_notice, flag_terms, guarded
+
+__all__ = ["register"]
+
+#: the command's options that are run_campaign's parameters of the same name
+_LIBRARY_PARAMS = ("runs", "out", "seed", "chunk", "workers", "scheduler", "resume")
 
 
 def _progress_bar():
@@ -44,7 +54,7 @@ def _progress_bar():
 
 
 def register(app: typer.Typer) -> None:
-    from .cli import Scenario_, compile_notice, guarded
+    """Add ``montecarlo`` to the main app."""
 
     @app.command()
     @guarded
@@ -62,8 +72,8 @@ def register(app: typer.Typer) -> None:
                                              "existing campaign in --out")] = False,
     ):
         """Monte Carlo campaign: DIR/campaign.zarr, DIR/summary.json, DIR/figures/."""
-        from .campaign import storage
-        from .campaign.montecarlo import run_campaign
+        from ..campaign import storage
+        from ..report.campaign_figures import run_campaign_with_figures
 
         prog, bar = _progress_bar()
         started = []
@@ -73,7 +83,7 @@ def register(app: typer.Typer) -> None:
             if not started:
                 started.append(True)
                 if scheduler is None and done < total:
-                    from .api import prepare
+                    from ..api import prepare
 
                     compile_notice(prepare(scenario, seed=seed)[1])
             if bar is not None:
@@ -82,8 +92,10 @@ def register(app: typer.Typer) -> None:
         try:
             if prog is not None:
                 prog.start()
-            s = run_campaign(scenario, out, runs=runs, seed=seed, chunk=chunk, workers=workers,
-                             scheduler=scheduler, resume=resume, progress=cb)
+            with flag_terms(*_LIBRARY_PARAMS):
+                s = run_campaign_with_figures(scenario, out, runs=runs, seed=seed, chunk=chunk,
+                                              workers=workers, scheduler=scheduler,
+                                              resume=resume, progress=cb)
         except KeyboardInterrupt:
             if prog is not None:
                 prog.stop()

@@ -13,14 +13,15 @@ from typing import Annotated
 import numpy as np
 import typer
 
-from .errors import UsageError
+from ..errors import UsageError
+from .common import guarded
 
-__all__ = ["register", "design_command", "verify_command", "plot_second_moment"]
+__all__ = ["register", "design_command", "verify_command"]
 
 
 def _load(scenario: str):
-    from .config import resolve_scenario
-    from .setup import build_system
+    from ..config import resolve_scenario
+    from ..setup import build_system
 
     sc = resolve_scenario(scenario)
     return sc, build_system(sc)
@@ -38,8 +39,8 @@ def design_command(
                                             help="bisect for the largest alpha")] = False,
 ):
     """Design observer gains from Theorem 1 (eq. (42)) and write them with their certificate."""
-    from .design.lmi import _solver_name, design_lmi
-    from .estimation.gains import save_gains
+    from ..design.lmi import _solver_name, design_lmi
+    from ..estimation.gains import save_gains
 
     _solver_name(solver)
     if margin is not None and not (np.isfinite(margin) and margin >= 0):
@@ -63,46 +64,6 @@ def design_command(
                f" alpha {d['alpha']:.4g} 1/s, mean-square abscissa {d['ms_abscissa']:.4g} 1/s")
 
 
-def plot_second_moment(sc, system, gains, out_dir: Path) -> Path:
-    """PNG of the exact E||eps(t)||^2 over the scenario horizon (eqs. (27), (*) of certify)."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    from .design.certify import error_second_moments
-    from .plots import save
-
-    n, r, N = system.n, system.r, system.n_modes
-    x0 = np.zeros(n) if sc.initial.x is None else np.asarray(sc.initial.x, float)
-    xh0 = np.zeros(n) if sc.initial.xhat is None else np.asarray(sc.initial.xhat, float)
-    gh0 = np.zeros(r) if sc.initial.ghat is None else np.asarray(sc.initial.ghat, float)
-    # g(0) is taken as 0 (a fault-free start): eps0 = [x0 - xhat0; -ghat0]
-    eps0 = np.concatenate([x0 - xh0, -gh0])
-    if not np.any(eps0):
-        eps0 = np.concatenate([np.full(n, 0.1), np.zeros(r)])
-    p0 = np.zeros(N)
-    p0[sc.markov.initial_mode - 1] = 1.0
-    t = np.linspace(0.0, sc.simulation.horizon, 401)
-    X = error_second_moments(system, gains, eps0, p0, t)
-    fig, ax = plt.subplots(figsize=(7, 4))
-    ax.semilogy(t, np.einsum("kii->k", X[:, :n, :n]), label="E||e||^2 (state error)")
-    tot = np.einsum("kii->k", X)
-    floor = max(float(np.max(tot)), 1e-300) * 1e-8
-    ax.semilogy(t, np.maximum(np.einsum("kii->k", X[:, n:, n:]), floor),
-                label="E||e_g||^2 (fault error)")
-    ax.semilogy(t, tot, "k--", label="E||eps||^2 (total)")
-    ax.set_ylim(bottom=floor)
-    ax.set_xlabel("time t (s)")
-    ax.set_ylabel("second moment (rad^2, (rad/s)^2, (N m)^2)")
-    ax.set_title(f"Exact mean-square error, scenario {sc.name} (Theorem 1 / Definition 1)")
-    ax.legend()
-    ax.grid(True, which="both", alpha=0.3)
-    path = Path(out_dir) / "second_moment.png"
-    save(fig, path)
-    return path
-
-
 def verify_command(
     scenario: Annotated[str, typer.Argument(help="TOML path or packaged scenario name")],
     gains: Annotated[Path, typer.Option("--gains", "-g", help="gains JSON file")],
@@ -111,8 +72,8 @@ def verify_command(
         help="directory for a PNG of the exact E||eps(t)||^2")] = None,
 ):
     """Certify gains independently: eigenvalues, exact mean-square stability, LMI residuals."""
-    from .design.certify import certify
-    from .estimation.gains import load_gains
+    from ..design.certify import certify
+    from ..estimation.gains import load_gains
 
     if plot is not None and plot.exists() and not plot.is_dir():
         raise UsageError(f"--plot {str(plot)!r} is a file; give a directory")
@@ -120,6 +81,8 @@ def verify_command(
     g = load_gains(gains, system)
     cert = certify(system, g, Ts=1.0 / sc.simulation.control_rate)
     if plot is not None:
+        from ..report.figures import plot_second_moment
+
         p = plot_second_moment(sc, system, g, plot)
         if not as_json:
             typer.echo(f"wrote {p}")
@@ -133,7 +96,5 @@ def verify_command(
 
 def register(app: typer.Typer) -> None:
     """Add ``design`` and ``verify`` to the main app."""
-    from .cli import guarded
-
     app.command("design")(guarded(design_command))
     app.command("verify")(guarded(verify_command))

@@ -1,17 +1,20 @@
-"""``mjftc compare``: observers x controllers on one identical mode path (:mod:`mjftc.compare`)."""
+"""``mjftc compare``: observers x controllers on one identical mode path
+(:mod:`mjftc.analysis.comparison`, files by :mod:`mjftc.report.comparison`)."""
 
+from __future__ import annotations
 
 from pathlib import Path
 from typing import Annotated
 
 import typer
 
+from .common import Scenario_, check_out, flag_terms, guarded
+
 __all__ = ["register"]
 
 
 def register(app: typer.Typer) -> None:
     """Add the ``compare`` command to ``app``."""
-    from .cli import Scenario_, _check_out, guarded
 
     @app.command()
     @guarded
@@ -30,12 +33,14 @@ def register(app: typer.Typer) -> None:
     ):
         """Run every observer x controller variant on one identical mode path; write each
         variant's trajectory.csv, overlay figures, comparison.csv and comparison.md."""
-        from .compare import run_comparison, write_comparison
-        from .io import staged_dir
+        from ..analysis.comparison import run_comparison
+        from ..io import staged_dir
+        from ..report.comparison import write_comparison
 
-        _check_out(out)
-        variants = run_comparison(scenario, observers.split(","), controllers.split(","),
-                                  seed, horizon=horizon, tune=tune)
+        check_out(out)
+        with flag_terms("observers", "controllers"):
+            variants = run_comparison(scenario, observers.split(","), controllers.split(","),
+                                      seed, horizon=horizon, tune=tune)
         with staged_dir(out) as tmp:
             write_comparison(variants, tmp)
         for v in variants:

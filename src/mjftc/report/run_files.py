@@ -1,5 +1,5 @@
-"""Writing results: one run's directory (CSV, metrics, figures, resolved scenario, gains) and
-the ``reproduce`` job. Never runs the numerics itself beyond calling the library."""
+"""One run's directory: trajectory.csv, metrics.json, figures/, the resolved scenario and its
+gains. Never runs the numerics itself."""
 
 from __future__ import annotations
 
@@ -9,10 +9,10 @@ from pathlib import Path
 
 import numpy as np
 
-from .config import dump_scenario
-from .estimation.gains import save_gains
-from .io import atomic_write_text, staged_dir
-from .plots import plot_run
+from ..config import dump_scenario
+from ..estimation.gains import save_gains
+from ..io import atomic_write_text, staged_dir
+from .figures import plot_run
 
 __all__ = ["write_run", "write_run_files", "csv_text"]
 

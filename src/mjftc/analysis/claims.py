@@ -1,0 +1,168 @@
+"""The claims of Section 4 judged from measured comparison metrics (pure functions).
+
+``evaluate_claims`` reads only the numbers of :func:`mjftc.analysis.comparison.variant_metrics`
+(``{label: metrics}``), so synthetic metrics test it.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+__all__ = ["Claim", "evaluate_claims", "ACCURATE_REL"]
+
+#: relative RMS estimation error (last 70 %) below which an estimate counts as "accurate"
+ACCURATE_REL = 0.10
+
+
+@dataclass
+class Claim:
+    """One claim of Section 4 and what our measurements say about it."""
+
+    quote: str
+    verdict: str  # "supported" | "not supported" | "partly supported" | "not shown by one path"
+    evidence: str
+
+
+def _lt(a, b):
+    """a < b where None means "never" (+inf); None when both are None."""
+    if a is None and b is None:
+        return None
+    return (b is None) if a is None or b is None else a < b
+
+
+def _s(v, unit="s"):
+    return "never" if v is None else f"{v:.4g} {unit}".rstrip()
+
+
+def evaluate_claims(metrics: dict[str, dict], seed: int, *, fafe="fafe+nftsm",
+                    conventional="conventional+nftsm", ours="fafe+nftsm",
+                    ref43="fafe+ntsm", same_gains: str | None = None) -> list[Claim]:
+    """Judge the claims of Section 4 from variant metrics (``{label: variant_metrics}``).
+
+    Pure function of the measured numbers: pass synthetic metrics to test it.
+    """
+    F, C = metrics.get(fafe), metrics.get(conventional)
+    out = _observer_claims(F, C, fafe, conventional, seed)
+    obs_m = {k: v for k, v in ((fafe, F), (conventional, C)) if v is not None}
+    if obs_m:
+        out.append(_accuracy_claim(obs_m, seed))
+    O, R = metrics.get(ours), metrics.get(ref43)
+    if O is None or R is None:
+        out.append(Claim(_Q4, "not evaluated", f"needs variants {ours} and {ref43}"))
+    else:
+        out.append(_speed_claim(metrics, O, R, ours, ref43, same_gains, seed))
+        out.append(_convergence_claim(O, seed))
+    out.append(Claim("\"the original system is ensured to be stochastic stable\" (Theorem 1)",
+                     "not shown by one path",
+                     "stochastic stability is a statement about E int ||e||^2 dt over all "
+                     "mode paths; one simulated path cannot show it. Use `mjftc montecarlo` "
+                     "(many paths) and `mjftc verify` (exact mean-square test of the linear "
+                     "error dynamics)."))
+    return out
+
+
+def _observer_claims(F, C, fafe: str, conventional: str, seed: int) -> list[Claim]:
+    """FAFE against the conventional observer [42]: response time and steady-state error."""
+    out = []
+    q1 = ("\"The observer method proposed in this paper has a shorter response time [...] "
+          "than the method proposed in [42].\"")
+    q2 = "\"[...] and smaller steady-state error than the method proposed in [42].\""
+    if F is None or C is None:
+        out.append(Claim(q1, "not evaluated", f"needs variants {fafe} and {conventional}"))
+        out.append(Claim(q2, "not evaluated", f"needs variants {fafe} and {conventional}"))
+    else:
+        parts, wins = [], []
+        for t0 in F["onsets"]:
+            a, b = F["response"][t0]["worst"], C["response"].get(t0, {}).get("worst")
+            wins.append(_lt(a, b))
+            parts.append(f"onset t = {t0:g} s: FAFE {_s(a)}, conventional {_s(b)}")
+        if not wins:
+            verdict, why = "not evaluated", "g has no onset in this scenario"
+        elif all(w is True for w in wins):
+            verdict, why = "supported", "FAFE responds faster at every onset"
+        elif any(w is True for w in wins):
+            verdict, why = "partly supported", "FAFE responds faster at some onsets only"
+        else:
+            verdict, why = "not supported", "FAFE is not faster at any onset"
+        out.append(Claim(q1, verdict, f"{why}; " + "; ".join(parts)
+                         + f" (10 % band of the segment amplitude; seed {seed})"))
+        a, b = F["ss_est_rms"], C["ss_est_rms"]
+        ok = a is not None and b is not None and a < b
+        out.append(Claim(q2, "supported" if ok else "not supported",
+                         f"RMS ||g - ghat|| over the last 70 %: FAFE {_s(a, 'N m')} "
+                         f"({_s(F['ss_est_rel'] and 100 * F['ss_est_rel'], '%')} of RMS ||g||), "
+                         f"conventional {_s(b, 'N m')} "
+                         f"({_s(C['ss_est_rel'] and 100 * C['ss_est_rel'], '%')}); seed {seed}"
+                         + ("" if ok else "; the FAFE error is not smaller")))
+    return out
+
+
+def _accuracy_claim(obs_m: dict[str, dict], seed: int) -> Claim:
+    """Both observers estimate g accurately (relative RMS error below ACCURATE_REL)."""
+    q3 = ("\"both observers have an accurate estimation of faults and disturbances\" "
+          "(faults and disturbances observed successfully)")
+    rel = {k: v["ss_est_rel"] for k, v in obs_m.items()}
+    ok = all(r is not None and r < ACCURATE_REL for r in rel.values())
+    return Claim(q3, "supported" if ok else "not supported",
+                 "RMS ||g - ghat|| / RMS ||g|| over the last 70 %: "
+                 + ", ".join(f"{k} {_s(None if r is None else 100 * r, '%')}"
+                             for k, r in rel.items())
+                 + f" (accurate: < {100 * ACCURATE_REL:g} %); the conventional law "
+                 "[42] is run with the FAFE's L, T, Lambda and zeta = 0, whose "
+                 f"poles differ (`mjftc verify`); seed {seed}")
+
+
+#: the claim that the NFTSM converges faster than [43]
+_Q4 = ("\"The state responses in Figures 7 and 8 have faster responses than those in "
+       "Figures 9 and 10.\" (NFTSM converges faster than [43])")
+
+
+def _speed_claim(metrics, O, R, ours: str, ref43: str, same_gains, seed: int) -> Claim:
+    """The NFTSM settles sooner than the [43] stand-in tuned to equal bandwidth."""
+    faster = _lt(O["settle_max"], R["settle_max"])
+    ev = (f"attitude settling time (worst axis, band {O['settle_band']:g} rad): NFTSM "
+          f"{_s(O['settle_max'])}, {ref43} tuned to equal secant bandwidth "
+          f"{_s(R['settle_max'])}; IAE {O['iae']:.4g} vs {R['iae']:.4g} rad s")
+    if O["settle_max"] is not None and R["settle_max"] is not None:
+        ev += f" (settling-time ratio NFTSM/NTSM {O['settle_max'] / R['settle_max']:.3g})"
+    S = metrics.get(same_gains) if same_gains else None
+    if S is not None:
+        ev += (f"; NTSM with the NFTSM's own k2 (fast term removed): "
+               f"{_s(S['settle_max'])}, IAE {S['iae']:.4g} rad s")
+    others = [(k, v) for k, v in metrics.items() if k not in (ours, ref43, same_gains)
+              and k.startswith(ours.split("+")[0] + "+") and "nftsm" not in k]
+    if others:
+        ev += "; other baselines: " + ", ".join(f"{k} {_s(v['settle_max'])}"
+                                                 for k, v in others)
+    if faster is True:
+        verdict = "supported"
+    elif faster is None:
+        verdict = "not supported"
+        ev += "; neither settles"
+    else:
+        verdict = "not supported"
+        ev += ("; the NFTSM does not settle sooner than the NTSM of equal nominal speed: "
+               "with equal bandwidth the fast term buys no speed")
+        if S is not None and _lt(O["settle_max"], S["settle_max"]):
+            verdict = "partly supported"
+            ev += ("; it is faster only than an NTSM with the same k2, which is slower by "
+                   "construction (dropping k1^-1 sig(z1)^gamma lowers the surface gain)")
+    return Claim(_Q4, verdict, ev + f"; seed {seed}")
+
+
+def _convergence_claim(O: dict, seed: int) -> Claim:
+    """The NFTSM's tracking error converges to zero."""
+    q5 = ("\"the method proposed by this paper can do well with actuator faults and "
+          "disturbances, and finally converge to zero\"")
+    z = O["z1_late_max"]
+    band = O["settle_band"]
+    if z is None:
+        return Claim(q5, "not supported", "the run diverged")
+    if z < band:
+        return Claim(q5, "partly supported",
+                     f"max |z1_a| over axes and the last 70 %: {z:.3g} rad, inside the "
+                     f"{band:g} rad band but not zero: with eta = 0 the estimation "
+                     f"residual keeps it in a neighbourhood (NOTES item 7); seed {seed}")
+    return Claim(q5, "not supported",
+                 f"max |z1_a| over axes and the last 70 %: {z:.3g} rad, outside the "
+                 f"{band:g} rad band; seed {seed}")

@@ -1,0 +1,308 @@
+"""Monte Carlo campaigns: chunked, resumable, identical whatever the chunking or executor.
+
+Run i of a campaign with seed s draws everything random (initial mode, x0 perturbation,
+parameters, the exact CTMC mode path) from its own generator ``run_rng(s, i)``
+(:mod:`mjftc.model.markov`), and the kernel computes each run independently of its batch, so
+every stored number of run i is the same bit for bit for any chunk size, worker count or
+executor. Chunks are committed to the store as they finish (:mod:`.storage`); the
+reductions of ``summary.json`` read the store afterwards in run order, never in completion
+order.
+
+What a campaign computes, and on which grid
+-------------------------------------------
+The kernel records every ``record_every`` control samples (default: every 10 ms, i.e. 10 at
+1 kHz), and *all* per-run metrics of a campaign (the metrics of ``mjftc simulate``,
+:func:`mjftc.analysis.metrics.run_metrics`) are computed from that decimated record: settling times
+have the record step as resolution, RMS values are over the decimated samples. Mode
+occupancy and switch counts are exact (from the sampled path). The estimation error is
+``e = [x - xhat; g - ghat]`` at the control samples, ``||e||^2 = ||x - xhat||^2 +
+||g - ghat||^2``, and int_0^T ||e||^2 dt is the trapezoid rule on the record.
+
+Statistics (``summary.json``, :mod:`.summary`): :mod:`mjftc.analysis.statistics`. The
+figures of a campaign are drawn by :mod:`mjftc.report.campaign_figures`, which the
+command that asks for them calls after :func:`run_campaign`.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+from pathlib import Path
+
+import numpy as np
+import tomllib
+
+from ..config import Scenario, dump_scenario, scenario_from_dict, scenario_hash
+from ..errors import UsageError
+from . import storage as st
+from .summary import summarize
+
+__all__ = ["run_campaign", "compute_chunk", "summarize", "DEFAULT_CHUNK", "DEFAULT_RECORD_STEP"]
+
+DEFAULT_CHUNK = 256
+DEFAULT_RECORD_STEP = 0.01  # s
+
+# ------------------------------------------------------------------------------ workers
+_PROBLEMS: dict = {}
+
+
+def _problem(toml_text: str, base_dir: str | None, h: str):
+    pb = _PROBLEMS.get(h)
+    if pb is None:
+        from ..setup import build_problem
+
+        sc = scenario_from_dict(tomllib.loads(toml_text), "campaign scenario", base_dir)
+        if scenario_hash(sc) != h:
+            raise RuntimeError("campaign scenario changed in transit (hash mismatch)")
+        _PROBLEMS.clear()
+        pb = _PROBLEMS[h] = build_problem(sc)
+    return pb
+
+
+def _flat_batch(d: dict, names: tuple[str, ...], prefix: str = "") -> dict[str, np.ndarray]:
+    """Arrays over runs of :func:`mjftc.analysis.metrics.batch_metrics`, keyed as
+    :func:`storage.flatten_metrics` keys the per-run dictionary (lists 1-based, per-axis
+    dictionaries by state name)."""
+    out: dict[str, np.ndarray] = {}
+    for k, v in d.items():
+        key = f"{prefix}{k}"
+        if isinstance(v, dict):
+            out.update(_flat_batch(v, names, key + "."))
+        elif v.ndim == 1:
+            out[key] = v
+        else:
+            labels = names if k == "rms_per_axis" else [str(j + 1) for j in range(v.shape[1])]
+            for j in range(v.shape[1]):
+                out[f"{key}.{labels[j]}"] = v[:, j]
+    return out
+
+
+def chunk_arrays(res, metric_names) -> dict[str, np.ndarray]:
+    """The stored arrays of the runs of one :class:`~mjftc.sim.result.SimResult`."""
+    from ..analysis.metrics import batch_metrics
+
+    R = res.n_runs
+    pb = res.problem
+    k = pb.second_order.k
+    N = pb.system.n_modes
+    norms: dict = {}
+    flat = _flat_batch(batch_metrics(res, keep=norms), pb.system.state_names)
+    met = np.full((len(metric_names), R), np.nan)
+    for j, name in enumerate(metric_names):
+        if name in flat:
+            met[j] = flat[name]
+    tim = np.empty((R, N))
+    sw = np.empty(R, np.int64)
+    for q in range(R):
+        tim[q] = res.paths[q].occupation(N)
+        sw[q] = res.paths[q].n_switches
+    ex, eg = norms["state_error_norm"], norms["fault_error_norm"]
+    e2 = ex**2 + eg**2
+    ise = np.trapezoid(e2, res.t, axis=1) if res.t.size > 1 else np.zeros(R)
+    out = {"metrics": np.ascontiguousarray(met.T)}
+    out.update({
+        "ise_e": ise, "diverged": res.diverged.astype(bool), "switches": sw,
+        "time_in_mode": tim, "state_error_norm": ex, "fault_error_norm": eg,
+        "attitude": np.ascontiguousarray(res.x[:, :, :k]),
+        "mode_t": res.mode.astype(np.int8),
+    })
+    return out
+
+
+def compute_chunk(toml_text, base_dir, h, seed, lo, hi, record_every, metric_names, c):
+    """Simulate runs lo..hi-1 and return their stored arrays (runs in a worker)."""
+    from ..sim.engine import simulate_problem
+
+    pb = _problem(toml_text, base_dir, h)
+    res = simulate_problem(pb, seed=seed, runs=np.arange(lo, hi), record_every=record_every)
+    return chunk_arrays(res, metric_names)
+
+
+# ------------------------------------------------------------------------------ layout
+def _metric_names(pb) -> tuple[str, ...]:
+    """Names of the flattened metrics, from the structure of run_metrics on a dummy result."""
+    from ..analysis.metrics import run_metrics
+    from ..model.markov import ModePath
+    from ..sim.result import SimResult
+
+    s = pb.system
+    z = lambda d: np.zeros((1, 2, d))  # noqa: E731
+    res = SimResult(problem=pb, seed=0, runs=np.zeros(1, int), t=np.array([0.0, pb.horizon]),
+                    mode=np.zeros((1, 2), int), x=z(s.n), xhat=z(s.n), g=z(s.r), ghat=z(s.r),
+                    u=z(s.m), diverged=np.zeros(1, bool), div_step=-np.ones(1, int),
+                    div_state=-np.ones(1, int),
+                    paths=[ModePath(np.zeros(1), np.zeros(1, np.int64), pb.horizon)])
+    return tuple(st.flatten_metrics(run_metrics(res, 0)))
+
+
+def _canonical(sc: Scenario) -> tuple[Scenario, str, str]:
+    """The scenario as its TOML text re-read (what workers see), its text and hash."""
+    text = dump_scenario(sc)
+    sc2 = scenario_from_dict(tomllib.loads(text), f"scenario {sc.name!r}", sc.base_dir)
+    return sc2, text, scenario_hash(sc2)
+
+
+def _check_identity(out: Path, led: st.Ledger, h: str, seed: int, runs: int | None):
+    if led.seed != seed:
+        raise UsageError(f"out={out}: the store was made with seed {led.seed}, not {seed}; "
+                         f"resume with seed={led.seed} or use another directory")
+    if led.scenario_hash != h:
+        raise UsageError(f"out={out}: the store was made from another scenario (hash "
+                         f"{led.scenario_hash[:12]}, this one {h[:12]}); resume with the same "
+                         "scenario file or use another directory")
+    if runs is not None and runs != led.layout.n_runs:
+        raise UsageError(f"out={out}: the store holds a campaign of {led.layout.n_runs} runs, "
+                         f"not {runs}; resume with runs={led.layout.n_runs}")
+
+
+def _check_args(out: Path, runs, chunk, workers, record_step, scheduler) -> None:
+    """UsageError for bad arguments, named as the caller of :func:`run_campaign` wrote them
+    (``runs=0``; the CLI words them as its flags)."""
+    for name, v in (("runs", runs), ("chunk", chunk), ("workers", workers)):
+        if not isinstance(v, (int, np.integer)) or v <= 0:
+            raise UsageError(f"{name}={v}: must be a positive integer")
+    if not (isinstance(record_step, (int, float)) and math.isfinite(record_step)
+            and record_step > 0):
+        raise UsageError(f"record_step={record_step}: must be > 0 (s)")
+    if out.exists() and not out.is_dir():
+        raise UsageError(f"out={out}: exists and is not a directory; choose another path")
+    if scheduler:
+        from .executors import parse_scheduler_address
+
+        parse_scheduler_address(scheduler)
+
+
+# ------------------------------------------------------------------------------ campaign
+def run_campaign(
+    scenario: Scenario | str,
+    out: Path,
+    *,
+    runs: int,
+    seed: int | None = None,
+    chunk: int = DEFAULT_CHUNK,
+    workers: int = 1,
+    scheduler: str | None = None,
+    resume: bool = False,
+    record_step: float = DEFAULT_RECORD_STEP,
+    progress: Callable[[int, int], None] | None = None,
+) -> dict:
+    """Run (or complete, with ``resume``) a Monte Carlo campaign into directory ``out``.
+
+    Writes the store and ``summary.json``; the figures are
+    :func:`mjftc.report.campaign_figures.write_figures` (``mjftc montecarlo`` draws them).
+
+    Parameters
+    ----------
+    scenario : Scenario or str
+        Loaded scenario, TOML path or packaged name.
+    out : Path
+        New (absent or empty) directory, or with ``resume`` the directory of an earlier
+        campaign of the same scenario, seed and number of runs. On resume the stored chunk
+        size and record step are used.
+    runs : int
+        Number of runs N (indices 0..N-1).
+    seed : int, optional
+        Overrides ``simulation.seed``; run i uses ``SeedSequence(seed, spawn_key=(i,))``.
+    chunk, workers, scheduler
+        Runs per chunk; local workers (1: a thread of this process; W > 1: W processes);
+        or a Dask scheduler address (then ``workers`` is ignored).
+    record_step : float
+        Decimation of the stored record and of the metrics' grid, s (rounded to a multiple
+        of the control period).
+    progress : callable(done_runs, total_runs), optional
+        First called once the arguments and the store are checked and the executor is
+        up, before any chunk runs.
+
+    Returns
+    -------
+    dict
+        The summary (also written to ``out/summary.json``).
+
+    Raises
+    ------
+    UsageError
+        Bad arguments, an existing directory without ``resume``, a store of another
+        scenario, seed or size, an unreachable or malformed scheduler. The message names
+        the parameter as ``name=value``.
+    """
+    from ..api import prepare
+
+    out = Path(out)
+    _check_args(out, runs, chunk, workers, record_step, scheduler)
+    sc, pb = prepare(scenario, seed=seed)
+    sc, text, h = _canonical(sc)
+    seed = int(sc.simulation.seed)
+    exists = out.exists() and any(out.iterdir())
+    if exists and not resume:
+        raise UsageError(f"out={out}: exists and is not empty; pass resume=True to complete "
+                         "that campaign, or choose a new directory (nothing was overwritten)")
+    led, ex = None, None
+    if exists:
+        led = st.open_ledger(out)
+        _check_identity(out, led, h, seed, runs)
+    if led is None or not led.complete:
+        from .executors import make_executor
+
+        # connect (or start the workers) before anything is written: an unreachable
+        # scheduler leaves no directory behind
+        ex = make_executor(workers, scheduler)
+    # the cyclic garbage collector need not walk the tens of thousands of long-lived objects
+    # of the imported libraries at every collection (2-3 % of a campaign's CPU, perf)
+    import gc
+
+    gc.freeze()
+    try:
+        summary = _run(out, exists, led, sc, pb, text, h, seed, runs, chunk,
+                       record_step, ex, progress)
+    except BaseException:
+        if ex is not None:
+            ex.close(cancel=True)
+        raise
+    finally:
+        gc.unfreeze()  # a long-lived session (notebook) gets its collector back whole
+    if ex is not None:
+        ex.close()
+    return summary
+
+
+def _run(out, exists, led, sc, pb, text, h, seed, runs, chunk, record_step, ex, progress):
+    if exists:
+        lay = led.layout
+    else:
+        rec_every = max(1, int(round(record_step / pb.Ts)))
+        k = pb.second_order.k
+        lay = st.CampaignLayout(
+            n_runs=int(runs), chunk=int(chunk), n_time=pb.nsteps // rec_every + 1,
+            record_step=rec_every * pb.Ts, axes=tuple(pb.system.state_names[:k]),
+            n_modes=pb.system.n_modes, metric_names=_metric_names(pb))
+        attrs = {
+            "title": f"mjftc Monte Carlo campaign of scenario {sc.name!r}",
+            "scenario_name": sc.name, "scenario_hash": h, "seed": seed,
+            "scenario_toml": text, "horizon": pb.horizon, "horizon_units": "s",
+            "record_step": lay.record_step, "record_step_units": "s",
+            "record_every": rec_every, "control_rate": sc.simulation.control_rate,
+            "n_runs": lay.n_runs, "chunk": lay.chunk,
+            "error_definition": "e = [x - xhat; g - ghat] at the control samples",
+            "metrics_grid": "metrics are computed from the decimated record (record_step)",
+            "run_rng": "numpy SeedSequence(seed, spawn_key=(run,))",
+            "ledger": "committed chunks are listed in ../ledger.json",
+        }
+        led = st.create_store(out, lay, attrs, h, seed)
+    rec_every = max(1, int(round(lay.record_step / pb.Ts)))
+    missing = led.missing
+    total = lay.n_runs
+    done = total - sum(lay.bounds(c)[1] - lay.bounds(c)[0] for c in missing)
+    if progress:
+        progress(done, total)
+    if missing:
+        grp = st.open_store(out)
+        tasks = [(text, sc.base_dir, h, seed, *lay.bounds(c), rec_every, lay.metric_names, c)
+                 for c in missing]
+        for c, data in ex.imap_unordered(compute_chunk, tasks, key=lambda a: a[-1]):
+            st.write_chunk(grp, lay, c, data)
+            led.commit(c)
+            lo, hi = lay.bounds(c)
+            done += hi - lo
+            if progress:
+                progress(done, total)
+    return summarize(out, problem=pb)

@@ -1,0 +1,233 @@
+"""``summary.json`` of a campaign: the committed store reduced in run order.
+
+Only committed chunks count (a killed chunk may have left stale regions). Everything over
+time is computed in one pass over the record, one time chunk of the store (all runs) in
+memory at a time; sums run over the runs in run order, so every bit of the summary is
+independent of the chunk size, worker count and executor. The statistics are those of
+:mod:`mjftc.analysis.statistics`.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from concurrent.futures import ThreadPoolExecutor
+from pathlib import Path
+
+import numpy as np
+import tomllib
+
+from ..analysis.statistics import (
+    Z95,
+    _is_linear,
+    _percentile_bands,
+    describe,
+    exact_error_moment,
+    transient_occupancy,
+)
+from ..config import scenario_from_dict
+from ..io import atomic_write_text
+from . import storage as st
+
+__all__ = ["summarize"]
+
+
+def summarize(out: Path, problem=None) -> dict:
+    """Reduce the committed store in run order; write ``out/summary.json``."""
+    import zarr
+
+    out = Path(out)
+    led = st.open_ledger(out)
+    lay = led.layout
+    grp = zarr.open_group(str(out / st.STORE_NAME), mode="r", zarr_format=3)
+    attrs = dict(grp.attrs)
+    if problem is None:
+        from ..setup import build_problem
+
+        problem = build_problem(scenario_from_dict(tomllib.loads(attrs["scenario_toml"]),
+                                                   "campaign scenario"))
+    pb = problem
+    sel = _committed(led)
+    n = int(sel.sum())
+    T = lay.n_time
+    t = np.arange(T) * lay.record_step
+    summary = _header(attrs, led, n)
+    summary.update(_run_statistics(grp, sel, n, lay.metric_names))
+    tp = _time_pass(grp, lay, sel, n)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        mean = tp["s1"] / tp["cnt"]
+        var = (tp["s2"] - tp["cnt"] * mean**2) / (tp["cnt"] - 1)
+        std = np.sqrt(np.maximum(var, 0.0))
+        half = Z95 * std / np.sqrt(tp["cnt"])
+        occ_frac = tp["occ_t"] / tp["nocc"][:, None]
+    summary["e2_t"] = {
+        "t": t.tolist(), "mean": mean.tolist(), "std": std.tolist(),
+        "ci95_low": (mean - half).tolist(), "ci95_high": (mean + half).tolist(),
+        "n": tp["cnt"].astype(int).tolist(),
+        "definition": "pointwise mean of ||e(t)||^2 over runs, normal-approximation 95 % CI",
+    }
+    summary["bands"] = {"percentiles": [5, 50, 95], "units": {"attitude": "rad"},
+                        **{k_: v.tolist() for k_, v in tp["bands"].items()}}
+    summary["occupancy"] = _occupancy(pb, grp, sel, n, lay.n_modes, t, occ_frac)
+    summary["exact_second_moment"] = _exact_moment(pb, t, mean, half)
+    text = json.dumps(_jsonable(summary), indent=1) + "\n"
+    atomic_write_text(out / "summary.json", text, durable=False)  # derived from the store
+    return summary
+
+
+def _committed(led: st.Ledger) -> np.ndarray:
+    """Mask over runs of the committed chunks."""
+    lay = led.layout
+    sel = np.zeros(lay.n_runs, bool)
+    for c in led.completed:
+        lo, hi = lay.bounds(c)
+        sel[lo:hi] = True
+    return sel
+
+
+def _header(attrs: dict, led: st.Ledger, n: int) -> dict:
+    lay = led.layout
+    return {
+        "scenario": attrs.get("scenario_name"), "scenario_hash": led.scenario_hash,
+        "seed": led.seed, "runs": lay.n_runs, "runs_completed": n,
+        "complete": bool(n == lay.n_runs), "horizon": attrs.get("horizon"),
+        "record_step": lay.record_step,
+        "statistics": "mean, std (ddof=1), 5/50/95 percentiles over runs with a finite value "
+                      "(n); ci95 = mean +- 1.96 std/sqrt(n) (normal approximation)",
+        "metrics_grid": "per-run metrics are computed from the decimated record "
+                        f"(every {lay.record_step:g} s), not from every control sample",
+        "error_definition": "e = [x - xhat; g - ghat] at the control samples; ||e||^2 = "
+                            "||x - xhat||^2 + ||g - ghat||^2",
+    }
+
+
+def _run_statistics(grp, sel: np.ndarray, n: int, metric_names) -> dict:
+    """Per-run scalars: divergence, the metrics, switches and int ||e||^2 dt."""
+    out: dict = {}
+    div = np.asarray(grp["diverged"][...])[sel]
+    out["diverged"] = {"count": int(div.sum()), "fraction": float(div.mean()) if n else None}
+    mets = np.asarray(grp["metrics"][...])[sel]
+    out["metrics"] = {name: describe(mets[:, j]) for j, name in enumerate(metric_names)}
+    del mets
+    out["switches"] = describe(np.asarray(grp["switches"][...])[sel].astype(float))
+    ise = np.asarray(grp["ise_e"][...])[sel]
+    out["ise_e"] = {**describe(ise), "units": "s",
+                    "definition": "int_0^T ||e||^2 dt, trapezoid rule on the record"}
+    return out
+
+
+def _time_pass(grp, lay: st.CampaignLayout, sel: np.ndarray, n: int) -> dict:
+    """Sums of ||e||^2 and its square, mode counts and percentile bands over time.
+
+    One pass over the record, one time chunk of the store (all runs) in memory at a time:
+    the store's time chunk is what fits in storage.BLOCK_MEMORY (the whole record up to
+    about 7000 runs). Sums run over the runs in run order, so every bit of the result is
+    independent of --chunk.
+    """
+    T = lay.n_time
+    idx = np.flatnonzero(sel)
+    tb = lay.time_chunk
+    s1 = np.zeros(T)
+    s2 = np.zeros(T)
+    cnt = np.zeros(T)
+    occ_t = np.zeros((T, lay.n_modes))
+    nocc = np.zeros(T)
+    bands = {f"attitude.{a}": np.full((T, 3), np.nan) for a in lay.axes}
+    bands["error_norm"] = np.full((T, 3), np.nan)
+
+    def rows(a):  # the committed runs (no copy when all are)
+        return a if n == lay.n_runs else a[idx]
+
+    for t0 in range(0, T, tb) if n else ():
+        t1 = min(T, t0 + tb)
+        ex = rows(np.asarray(grp["state_error_norm"][:, t0:t1]))
+        eg = rows(np.asarray(grp["fault_error_norm"][:, t0:t1]))
+        e2 = ex * ex + eg * eg
+        del ex, eg
+        ok = np.isfinite(e2)
+        cnt[t0:t1] = ok.sum(axis=0)
+        ez = np.where(ok, e2, 0.0)
+        a1, a2 = s1[t0:t1], s2[t0:t1]
+        for j in range(ez.shape[0]):  # sequential in run order
+            a1 += ez[j]
+            a2 += ez[j] * ez[j]
+        del ez, ok
+        with np.errstate(invalid="ignore"):
+            en = np.sqrt(e2)
+        del e2
+        md = rows(np.asarray(grp["mode_t"][:, t0:t1]))
+        for i in range(lay.n_modes):
+            occ_t[t0:t1, i] = (md == i).sum(axis=0)
+        nocc[t0:t1] = (md >= 0).sum(axis=0)
+        del md
+        att = rows(np.asarray(grp["attitude"][:, t0:t1, :]))
+        # numpy's partition releases the GIL: two series at a time on two threads (1.09 s
+        # -> 0.61 s for four series of 10^4 runs x 1001 times, measured)
+        names = ["error_norm"] + [f"attitude.{a}" for a in lay.axes]
+        series = [en] + [att[:, :, j] for j in range(len(lay.axes))]
+        with ThreadPoolExecutor(2) as pool:
+            for name, b in zip(names, pool.map(_percentile_bands, series), strict=True):
+                bands[name][t0:t1] = b
+        del att, en, series
+    return {"s1": s1, "s2": s2, "cnt": cnt, "occ_t": occ_t, "nocc": nocc, "bands": bands}
+
+
+def _occupancy(pb, grp, sel: np.ndarray, n: int, n_modes: int, t: np.ndarray,
+               occ_frac: np.ndarray) -> dict:
+    """Mode occupancy of the runs against the chain's distribution."""
+    gen = pb.system.generator
+    pt, frac_exp = transient_occupancy(pb, t)
+    tim = np.asarray(grp["time_in_mode"][...])[sel] / pb.horizon
+    mean_f = tim.mean(axis=0) if n else np.full(n_modes, np.nan)
+    sd_f = tim.std(axis=0, ddof=1) if n > 1 else np.zeros(n_modes)
+    se = sd_f / math.sqrt(max(n, 1))
+    with np.errstate(invalid="ignore", divide="ignore"):
+        z = (mean_f - frac_exp) / se
+    return {
+        "modes": list(range(1, n_modes + 1)),
+        "time_fraction_mean": mean_f.tolist(), "time_fraction_se": se.tolist(),
+        "time_fraction_ci95": [(mean_f - Z95 * se).tolist(), (mean_f + Z95 * se).tolist()],
+        "expected_time_fraction": frac_exp.tolist(),
+        "stationary": gen.stationary().tolist(),
+        "z_score": [None if not math.isfinite(x) else float(x) for x in z],
+        "definition": "fraction of [0, T] spent in each mode, mean over runs; expected = "
+                      "(1/T) int_0^T p0^T expm(Pi s) ds (transient mean)",
+        "fraction_at_t": occ_frac.tolist(), "expected_at_t": pt.tolist(),
+    }
+
+
+def _exact_moment(pb, t: np.ndarray, mean: np.ndarray, half: np.ndarray) -> dict:
+    """The exact second moment of the linear error dynamics against the runs' mean, where
+    it applies."""
+    if not _is_linear(pb, t):
+        return {"available": False,
+                "note": "not a linear scenario (f != 0 or g not constant): no exact second "
+                        "moment"}
+    try:
+        exact = exact_error_moment(pb, t)
+    except ImportError:
+        return {"available": False,
+                "note": "mjftc.design.certify.second_moments is not available"}
+    d = mean - exact
+    inside = (exact >= mean - half) & (exact <= mean + half)
+    scale = max(float(np.max(np.abs(exact))), 1e-300)
+    return {
+        "available": True, "exact_mean": exact.tolist(), "difference": d.tolist(),
+        "max_abs_difference": float(np.nanmax(np.abs(d))),
+        "max_difference_over_max_exact": float(np.nanmax(np.abs(d)) / scale),
+        "fraction_of_times_exact_inside_ci95": float(np.mean(inside)),
+        "note": "continuous-time coupled moment equations of e' = M_r e; the campaign "
+                "runs the sampled-data observer (first-order accurate in Ts)",
+    }
+
+
+def _jsonable(o):
+    if isinstance(o, dict):
+        return {k: _jsonable(v) for k, v in o.items()}
+    if isinstance(o, (list, tuple)):
+        return [_jsonable(v) for v in o]
+    if isinstance(o, float) and not math.isfinite(o):
+        return None
+    if isinstance(o, np.generic):
+        return _jsonable(o.item())
+    return o

@@ -1,0 +1,47 @@
+"""Command line: parse, call the library, print, exit codes. One module per command
+(:mod:`.scenarios` holds ``scenarios`` and ``show``); :mod:`.common` what they share.
+
+Exit codes: 0 success; 1 the method could not deliver (design infeasible, not certified,
+simulation diverged); 2 bad input (one line on stderr naming the field, the value and the
+fix; nothing written).
+"""
+
+from __future__ import annotations
+
+import os
+import sys
+
+import typer
+
+from . import compare, design, montecarlo, reproduce, scenarios, simulate
+
+__all__ = ["app", "main"]
+
+app = typer.Typer(add_completion=False, no_args_is_help=True, pretty_exceptions_enable=False,
+                  help="Observer-based fault-tolerant control of Markov jump nonlinear systems.")
+
+# in the order of `mjftc --help`
+for _command in (scenarios, simulate, reproduce, design, compare, montecarlo):
+    _command.register(app)
+
+
+def main():
+    """The console script. Ends with ``os._exit`` once the command has returned and the
+    standard streams are flushed: every file of ours is closed and renamed into place by
+    then, and the interpreter's own shutdown (finalising numba, llvmlite, matplotlib, zarr
+    and their threads) took 0.4 s of a 10^4-run campaign's 9 s (measured)."""
+    try:
+        app(prog_name="mjftc")
+        code = 0
+    except SystemExit as exc:
+        if exc.code is None or isinstance(exc.code, int):
+            code = exc.code or 0
+        else:  # a message: let Python print it as it would
+            raise
+    sys.stdout.flush()
+    sys.stderr.flush()
+    os._exit(code)
+
+
+if __name__ == "__main__":  # pragma: no cover
+    sys.exit(main())

@@ -1,0 +1,80 @@
+"""What every command shares: one line and an exit code for every error, the library's
+parameter names worded as the command's flags, the scenario argument, the compile notice."""
+
+from __future__ import annotations
+
+import contextlib
+import functools
+import re
+from pathlib import Path
+from typing import Annotated
+
+import typer
+
+from ..errors import MjftcError, UsageError
+
+__all__ = ["fail", "guarded", "flag_terms", "to_flags", "Scenario_", "compile_notice",
+           "check_out"]
+
+Scenario_ = Annotated[str, typer.Argument(help="TOML path or packaged scenario name")]
+
+
+def fail(exc: MjftcError):
+    typer.echo(f"error: {exc}", err=True)
+    raise typer.Exit(exc.exit_code)
+
+
+def guarded(fn):
+    """Turn mjftc errors into one line on stderr and their exit code; no traceback."""
+
+    @functools.wraps(fn)
+    def wrapper(*a, **kw):
+        try:
+            return fn(*a, **kw)
+        except MjftcError as exc:
+            fail(exc)
+        except KeyboardInterrupt:
+            typer.echo("interrupted", err=True)
+            raise typer.Exit(130) from None
+
+    return wrapper
+
+
+def to_flags(message: str, params) -> str:
+    """``message`` with the library's parameter names worded as flags: ``runs=0`` becomes
+    ``--runs 0``, ``resume=True`` ``--resume``, ``observers:`` ``--observers:`` (only the
+    names in ``params``, the command's options of the same name)."""
+    names = "|".join(re.escape(p) for p in params)
+    pat = re.compile(rf"(?<![\w-])({names})(=True\b|=|:)")
+
+    def flag(m):
+        f = "--" + m[1].replace("_", "-")
+        return {"=True": f, "=": f + " ", ":": f + ":"}[m[2]]
+
+    return pat.sub(flag, message)
+
+
+@contextlib.contextmanager
+def flag_terms(*params: str):
+    """Re-word a :class:`UsageError` of the library raised inside the block in this
+    command's flags (:func:`to_flags`); the library names its parameters, not our flags."""
+    try:
+        yield
+    except UsageError as exc:
+        exc.args = (to_flags(str(exc), params),)
+        raise
+
+
+def compile_notice(problem):
+    """One line on stderr when the kernel of ``problem`` must be compiled first (once per
+    structure of the system and machine, see mjftc.sim.codegen)."""
+    from ..sim.engine import kernel_cached
+
+    if not kernel_cached(problem):
+        typer.echo("note: compiling the simulation kernel for this system's structure (once, "
+                   "about a minute; cached afterwards)", err=True)
+
+
+def check_out(out: Path):
+    if out.exists() and not out.is_dir():
+        raise UsageError(f"--out {out}: exists and is not a directory; choose another path")

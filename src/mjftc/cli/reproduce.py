@@ -1,0 +1,31 @@
+"""``mjftc reproduce``: the paper's Section 4 (:mod:`mjftc.report.reproduce`)."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Annotated
+
+import typer
+
+from .common import check_out, compile_notice, guarded
+
+__all__ = ["register"]
+
+
+def reproduce(
+    out: Annotated[Path, typer.Option("--out", help="output directory")] = Path("results"),
+    seed: Annotated[int | None, typer.Option(help="overrides the paper scenario's seed")] = None,
+):
+    """Reproduce the paper's Section 4: the run, its figures and the comparisons."""
+    from ..api import prepare
+    from ..report.reproduce import reproduce as run
+
+    check_out(out)
+    compile_notice(prepare("paper", seed=seed)[1])
+    for line in run(out, seed=seed):
+        typer.echo(line)
+
+
+def register(app: typer.Typer) -> None:
+    """Add ``reproduce`` to the main app."""
+    app.command()(guarded(reproduce))

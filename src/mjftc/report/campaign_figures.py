@@ -1,0 +1,194 @@
+"""The figures of a Monte Carlo campaign, from its ``summary.json`` and store.
+
+``figures/attitude_bands.png``, ``error_bands.png``, ``ise_histogram.png`` and
+``mode_occupancy.png``; each drawn on its own :class:`~matplotlib.figure.Figure` (no pyplot,
+no backend switch). :func:`run_campaign_with_figures` is the campaign as ``mjftc montecarlo``
+runs it: the store and summary (:func:`mjftc.campaign.runner.run_campaign`), then these.
+"""
+
+from __future__ import annotations
+
+import threading
+from collections.abc import Callable
+from pathlib import Path
+
+import numpy as np
+
+from ..analysis.statistics import Z95
+from ..campaign import storage as st
+from ..campaign.runner import run_campaign
+from ..io import atomic_write_bytes
+
+__all__ = ["write_figures", "run_campaign_with_figures"]
+
+
+def run_campaign_with_figures(scenario, out: Path, *,
+                              progress: Callable[[int, int], None] | None = None,
+                              **kw) -> dict:
+    """:func:`~mjftc.campaign.runner.run_campaign` (same arguments), then
+    :func:`write_figures`; matplotlib is imported while the chunks run."""
+    started = []
+
+    def cb(done, total):
+        # first call: arguments, store and executor are ready, the chunks are about to run
+        if not started:
+            started.append(True)
+            threading.Thread(target=_preload_plotting, name="mjftc-preload",
+                             daemon=True).start()
+        if progress is not None:
+            progress(done, total)
+
+    summary = run_campaign(scenario, out, progress=cb, **kw)
+    write_figures(out, summary)
+    return summary
+
+
+def _preload_plotting() -> None:
+    """Import matplotlib while the chunks run (the kernel leaves the GIL free), so the
+    figures at the end do not wait for it (about 0.3 s)."""
+    try:
+        import matplotlib.backends.backend_agg  # noqa: F401 - what savefig(png) renders with
+        import matplotlib.figure  # noqa: F401
+    except Exception:  # pragma: no cover - write_figures reports any real problem
+        pass
+
+
+def write_figures(out: Path, summary: dict) -> list[Path]:
+    """Percentile bands, the histogram of int ||e||^2 dt, mode occupancy (PNG)."""
+    out = Path(out)
+    fig_dir = out / "figures"
+    fig_dir.mkdir(exist_ok=True)
+    t = np.asarray(summary["e2_t"]["t"])
+    n = summary["runs_completed"]
+    figs = [(_attitude_bands(t, summary["bands"], n), "attitude_bands.png"),
+            (_error_bands(t, summary, n), "error_bands.png"),
+            (_ise_histogram(out, summary), "ise_histogram.png"),
+            (_mode_occupancy(t, summary["occupancy"], n), "mode_occupancy.png")]
+    return [_save(fig, fig_dir / name) for fig, name in figs]
+
+
+def _save(fig, path: Path) -> Path:
+    """Derived from the store, like summary.json: atomic, no fsync."""
+    import io
+
+    buf = io.BytesIO()
+    fig.savefig(buf, format="png", dpi=110)
+    atomic_write_bytes(path, buf.getvalue(), durable=False)
+    return path
+
+
+def _attitude_bands(t: np.ndarray, B: dict, n: int):
+    from matplotlib.figure import Figure
+
+    axes = [k[len("attitude."):] for k in B if k.startswith("attitude.")]
+    # fixed margins rather than layout="constrained": its layout passes were 40 % of the
+    # figures' time (cProfile), 0.45 s of a campaign (measured)
+    hgt = 2.2 * len(axes) + 0.8
+    fig = Figure(figsize=(7, hgt))
+    axs = fig.subplots(len(axes), 1, sharex=True, squeeze=False)
+    fig.subplots_adjust(left=0.12, right=0.97, top=1 - 0.5 / hgt, bottom=0.5 / hgt,
+                        hspace=0.12)
+    for ax, a in zip(axs[:, 0], axes, strict=True):
+        b = np.asarray(B[f"attitude.{a}"], float)
+        ax.fill_between(t, b[:, 0], b[:, 2], alpha=0.3, label="5-95 %")
+        ax.plot(t, b[:, 1], lw=1.2, label="median")
+        ax.set_ylabel(f"{a} [rad]")
+        ax.grid(alpha=0.3)
+        ax.legend(loc="best", fontsize=8)
+    axs[-1, 0].set_xlabel("time [s]")
+    fig.suptitle(f"Attitude over {n} runs: 5-50-95 % percentile bands")
+    return fig
+
+
+def _error_bands(t: np.ndarray, summary: dict, n: int):
+    from matplotlib.figure import Figure
+
+    fig = Figure(figsize=(7, 6))
+    ax1, ax2 = fig.subplots(2, 1, sharex=True)
+    fig.subplots_adjust(left=0.13, right=0.97, top=0.89, bottom=0.08, hspace=0.22)
+    b = np.asarray(summary["bands"]["error_norm"], float)
+    ax1.fill_between(t, b[:, 0], b[:, 2], alpha=0.3, label="5-95 %")
+    ax1.plot(t, b[:, 1], lw=1.2, label="median")
+    ax1.set_yscale("symlog", linthresh=1e-3)
+    ax1.set_ylabel("||e|| [state units]")
+    ax1.set_title("estimation error ||[x - xhat; g - ghat]||")
+    ax1.grid(alpha=0.3)
+    ax1.legend(fontsize=8)
+    e2 = summary["e2_t"]
+    m = np.asarray(e2["mean"], float)
+    ax2.fill_between(t, np.asarray(e2["ci95_low"], float), np.asarray(e2["ci95_high"], float),
+                     alpha=0.3, label="95 % CI of the mean")
+    ax2.plot(t, m, lw=1.2, label="Monte Carlo mean")
+    exm = summary["exact_second_moment"]
+    if exm.get("available"):
+        ax2.plot(t, exm["exact_mean"], "k--", lw=1, label="exact (moment equations)")
+    ax2.set_yscale("log")
+    ax2.set_xlabel("time [s]")
+    ax2.set_ylabel("E||e||^2 [state units^2]")
+    ax2.set_title("mean square estimation error")
+    ax2.grid(alpha=0.3)
+    ax2.legend(fontsize=8)
+    fig.suptitle(f"Estimation error over {n} runs")
+    return fig
+
+
+def _ise_histogram(out: Path, summary: dict):
+    import zarr
+    from matplotlib.figure import Figure
+
+    grp = zarr.open_group(str(out / st.STORE_NAME), mode="r", zarr_format=3)
+    led = st.open_ledger(out)
+    vals = []
+    for c in sorted(led.completed):
+        lo, hi = led.layout.bounds(c)
+        vals.append(np.asarray(grp["ise_e"][lo:hi]))
+    v = np.concatenate(vals) if vals else np.zeros(0)
+    v = v[np.isfinite(v)]
+    fig = Figure(figsize=(7, 4))
+    ax = fig.subplots()
+    fig.subplots_adjust(left=0.1, right=0.97, top=0.91, bottom=0.13)
+    if v.size:
+        ax.hist(v, bins=min(60, max(10, int(np.sqrt(v.size)))), alpha=0.8, label=f"{v.size} runs")
+        ie = summary["ise_e"]
+        ax.axvline(ie["mean"], color="k", lw=1.2, label=f"mean {ie['mean']:.4g}")
+        ax.axvspan(*ie["ci95"], color="k", alpha=0.15, label="95 % CI of the mean")
+    ax.set_xlabel("int_0^T ||e||^2 dt [state units^2 s]")
+    ax.set_ylabel("runs")
+    ax.set_title("Integrated squared estimation error (stochastic stability, Def. 1)")
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=8)
+    return fig
+
+
+def _mode_occupancy(t: np.ndarray, oc: dict, n: int):
+    from matplotlib.figure import Figure
+
+    fig = Figure(figsize=(11, 4))
+    ax1, ax2 = fig.subplots(1, 2)
+    fig.subplots_adjust(left=0.06, right=0.99, top=0.84, bottom=0.13, wspace=0.22)
+    modes = np.asarray(oc["modes"])
+    w = 0.27
+    ax1.bar(modes - w, oc["time_fraction_mean"], w, label="Monte Carlo (mean)",
+            yerr=Z95 * np.asarray(oc["time_fraction_se"], float), capsize=3)
+    ax1.bar(modes, oc["expected_time_fraction"], w, label="transient mean (expm)")
+    ax1.bar(modes + w, oc["stationary"], w, label="stationary")
+    ax1.set_xticks(modes)
+    ax1.set_xlabel("mode")
+    ax1.set_ylabel("fraction of time [-]")
+    ax1.set_title("Time in each mode")
+    ax1.legend(fontsize=8)
+    ax1.grid(alpha=0.3, axis="y")
+    ft = np.asarray(oc["fraction_at_t"], float)
+    pe = np.asarray(oc["expected_at_t"], float)
+    for i, md in enumerate(modes):
+        line, = ax2.plot(t, ft[:, i], lw=1, label=f"mode {md} (runs)")
+        ax2.plot(t, pe[:, i], "--", color=line.get_color(), lw=1)
+        ax2.axhline(oc["stationary"][i], color=line.get_color(), lw=0.6, ls=":")
+    ax2.set_xlabel("time [s]")
+    ax2.set_ylabel("P(r(t) = i) [-]")
+    ax2.set_title("Mode distribution: runs (solid), p0 expm(Pi t) (dashed), stationary (dotted)",
+                  fontsize=9)
+    ax2.legend(fontsize=7, ncol=2)
+    ax2.grid(alpha=0.3)
+    fig.suptitle(f"Mode occupancy over {n} runs")
+    return fig

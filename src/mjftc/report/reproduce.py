@@ -1,0 +1,124 @@
+"""``mjftc reproduce``: the paper's Section 4 in one command.
+
+Runs the packaged ``paper`` scenario into ``DIR/paper`` (trajectory, metrics, Figs. 5-8),
+then the comparisons of :mod:`mjftc.analysis.comparison`: Figs. 5-10 in ``DIR/figures``,
+``comparison.csv``/``comparison.md`` and ``summary.md`` (which claims of Section 4 hold).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Iterator
+from pathlib import Path
+
+import numpy as np
+
+from ..analysis.claims import _s, evaluate_claims
+from ..analysis.comparison import CONTROLLERS, OBSERVERS, run_comparison
+from ..analysis.tuning import _rule_text
+from ..api import prepare
+from ..config import Scenario
+from ..errors import SimulationDiverged
+from ..io import atomic_write_text, staged_dir
+from ..sim.engine import simulate_problem
+from .comparison import comparison_csv, comparison_md, summary_md
+from .figures import fig_estimates, fig_modes, fig_states, save
+from .run_files import write_run_files
+
+__all__ = ["reproduce", "reproduce_comparisons"]
+
+
+def reproduce(out: Path, seed: int | None = None) -> Iterator[str]:
+    """Write the reproduction into ``out``; yields progress lines."""
+    out = Path(out)
+    sc, pb = prepare("paper", seed=seed)
+    with staged_dir(out) as tmp:
+        res = simulate_problem(pb, seed=sc.simulation.seed)
+        m = write_run_files(res, tmp / "paper")
+        if res.diverged[0]:
+            raise SimulationDiverged(res.divergence_message(0))
+        ang = {k: v["settling_time"] for k, v in list(m["states"].items())[:3]}
+        fe = m["fault_estimation_error"]
+        yield (f"paper run (seed {sc.simulation.seed}): settling times {ang} s, "
+               f"RMS |g - ghat| over the last 70%: {fe['rms_last70']:.4g} N m")
+        yield from reproduce_comparisons(tmp, sc, res)
+    yield f"wrote {out}"
+
+
+def reproduce_comparisons(tmp: Path, sc: Scenario, res) -> Iterator[str]:
+    """The comparisons of Section 4 for ``mjftc reproduce``: Figs. 5-10, comparison.csv/md,
+    summary.md (``mjftc compare`` writes each variant's trajectory); yields progress lines."""
+    tmp = Path(tmp)
+    seed = sc.simulation.seed
+    same = ("fafe+ntsm(same gains)", "fafe", "ntsm", {})
+    paper_eps = ("fafe+nftsm(paper eps=0.1)", "fafe", "nftsm", {"epsilon": 0.1})
+    variants = run_comparison(sc, OBSERVERS, CONTROLLERS, seed, extra=[same, paper_eps])
+    by = {v.label: v for v in variants}
+    nf = by["fafe+nftsm"]
+    if not np.allclose(nf.result.x, res.x, equal_nan=True):
+        yield "warning: the compare run of fafe+nftsm differs from the paper run"
+    atomic_write_text(tmp / "comparison.csv", comparison_csv(variants))
+    atomic_write_text(tmp / "comparison.md",
+                      comparison_md(variants, title="Section 4 comparison (paper scenario)"))
+    _paper_figures(tmp / "figures", seed, by)
+    yield f"comparison: {len(variants)} variants on one mode path -> comparison.csv, figures/"
+    claims = evaluate_claims({v.label: v.metrics for v in variants}, seed,
+                             same_gains=same[0])
+    note = _findings(variants, by, paper_eps[0])
+    atomic_write_text(tmp / "summary.md", summary_md(claims, seed, extra=note))
+    for c in claims:
+        yield f"claim: {c.verdict}: {c.quote[:60]}..."
+
+
+def _paper_figures(fig: Path, seed: int, by: dict) -> None:
+    """Figs. 5-10 of the paper from the comparison's variants (``by`` label)."""
+    nf = by["fafe+nftsm"]
+    conv = by["conventional+nftsm"]
+    ref = by["fafe+ntsm"]
+    lab_nf = "NFTSM (ours, FAFE)"
+    lab_ref = f"NTSM, stand-in for [43] ({ref.tuning})"
+    save(fig_modes([(f"seed {seed}", nf.result, 0)], title="Fig. 5: system mode r(t)"),
+         fig / "fig5_modes.png")
+    save(fig_estimates([("FAFE (ours)", nf.result, 0), ("conventional [42]", conv.result, 0)],
+                       title="Fig. 6: faults/disturbance g and estimates ĝ, FAFE vs "
+                             "conventional [42]"), fig / "fig6_fault_estimates.png")
+    save(fig_states([(lab_nf, nf.result, 0)], "x1", "Fig. 7: attitude angles, NFTSM"),
+         fig / "fig7_attitude.png")
+    save(fig_states([(lab_nf, nf.result, 0)], "x2", "Fig. 8: angular rates, NFTSM"),
+         fig / "fig8_rates.png")
+    # the stand-in drawn last (on top): the two nearly coincide under equal-bandwidth tuning
+    s910 = [(lab_nf + " for reference", nf.result, 0), (lab_ref, ref.result, 0)]
+    save(fig_states(s910, "x1", "Fig. 9: attitude angles, comparison controller ([43] stand-in)"),
+         fig / "fig9_attitude_ref43.png")
+    save(fig_states(s910, "x2", "Fig. 10: angular rates, comparison controller ([43] stand-in)"),
+         fig / "fig10_rates_ref43.png")
+
+
+def _findings(variants, by: dict, paper_eps: str) -> str:
+    """The notes of ``summary.md``: the stand-in for [43], the tuning rule, and what the
+    paper's epsilon and FAFE's accurate estimate cost."""
+    nf = by["fafe+nftsm"]
+    note = ("The paper does not say which controller its ref. [43] is; we use the "
+            "nonsingular terminal sliding mode (NTSM: the NFTSM without its fast term "
+            "k1^-1 sig(z1)^gamma), the closest law that isolates the paper's contribution, "
+            "tuned by the equal-secant-bandwidth rule; `fafe+ntsm(same gains)` keeps the "
+            "NFTSM's k2 instead. " + _rule_text(variants))
+    pe, d = by[paper_eps].metrics, nf.metrics
+    note += ("\n\nFinding, the paper's epsilon = 0.1 (1/s): with it the NFTSM (FAFE) settles "
+             f"(worst axis, band {d['settle_band']:g} rad) in {_s(pe['settle_max'])} with "
+             f"max |z1_a| over the last 70 % = {_s(pe['z1_late_max'], 'rad')} and IAE "
+             f"{pe['iae']:.4g} rad s, against {_s(d['settle_max'])}, "
+             f"{_s(d['z1_late_max'], 'rad')} and {d['iae']:.4g} rad s with the default "
+             f"epsilon = {nf.scenario.controller.epsilon:g}: the reaching time constant "
+             "1/epsilon = 10 s is as long as the whole horizon.")
+
+    fe, es = nf.result.metrics(), by["eso+nftsm"].result.metrics()
+    note += ("\n\nFinding, what FAFE's accurate estimate costs: the extended-state observer "
+             "designed for zeta = 0 (`eso`) against FAFE (both with NFTSM), over the last 70 %: "
+             f"RMS ||x - xhat|| {es['state_estimation_error']['rms_last70']:.4g} vs "
+             f"{fe['state_estimation_error']['rms_last70']:.4g}, RMS ||g - ghat|| "
+             f"{es['fault_estimation_error']['rms_last70']:.4g} vs "
+             f"{fe['fault_estimation_error']['rms_last70']:.4g} N m, max |z1_a| "
+             f"{_s(by['eso+nftsm'].metrics['z1_late_max'], 'rad')} vs "
+             f"{_s(d['z1_late_max'], 'rad')}. FAFE (zeta = 1) estimates g better but moves "
+             "the lag into the rate estimates; the closed loop uses both (docs/DECISIONS.md).")
+    return note
