@@ -3,7 +3,7 @@
 Layout (readable with one ``xarray.open_zarr(DIR / "campaign.zarr")``):
 
 - per run (dim ``run``): ``metrics`` (run, metric), every numeric leaf of
-  :func:`mjftc.metrics.run_metrics`, the coordinate ``metric`` naming each by its path
+  :func:`mjftc.analysis.metrics.run_metrics`, the coordinate ``metric`` naming each by its path
   (``ds.metrics.sel(metric="tracking_error.rms")``, ``states.phi.settling_time``,
   ``fault_estimation_error.rms_per_channel.1``, ...; ``None`` -> NaN), ``diverged``,
   ``switches``, ``time_in_mode`` (run, mode) in s, ``ise_e`` = int_0^T ||e||^2 dt;
@@ -175,8 +175,8 @@ def _variables(lay: CampaignLayout):
 
 
 _DOC = {
-    "metrics": ("", "per-run metrics of mjftc.metrics.run_metrics, named by coordinate "
-                    "'metric' (units as in metrics.json)"),
+    "metrics": ("", "per-run metrics of mjftc.analysis.metrics.run_metrics, named by "
+                    "coordinate 'metric' (units as in metrics.json)"),
     "ise_e": ("s", "int_0^T ||e||^2 dt, e = [x - xhat; g - ghat], trapezoid on the record"),
     "diverged": ("", "run left simulation.divergence_bound or became non-finite"),
     "switches": ("", "number of mode switches of the run's path"),

@@ -90,7 +90,7 @@ def comparison_md(variants: Sequence[Variant], title: str = "Comparison") -> str
              "over axes and the last 70 % [rad]; `iae` [rad s], `ise` [rad² s]; "
              "`energy` ∫||u||² dt "
              "[N² m² s]; `u_peak` [N m]; `chattering` TV(u)/s, `chattering_net` TV(u + f)/s "
-             "[N m/s]. Definitions: `mjftc.compare` docstring.", ""]
+             "[N m/s]. Definitions: `mjftc.analysis.comparison` docstring.", ""]
     lines.append("| " + " | ".join(cols) + " |")
     lines.append("|" + "---|" * len(cols))
     for row in rows:
