@@ -1,6 +1,7 @@
 """Controller laws: one module each, all registered in :data:`CONTROLLERS`."""
 
-from . import baselines, nftsm  # noqa: F401  (registers the packaged laws)
+from . import nftsm  # noqa: F401, I001  (registers the packaged laws, the paper's first)
+from . import baselines  # noqa: F401, I001
 from .base import CONTROLLERS, ControllerLaw, ControllerParams, axes, sat
 
 #: the laws that come with mjftc (one compiled kernel serves them all)

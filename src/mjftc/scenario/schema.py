@@ -1,10 +1,10 @@
 """Scenario files (TOML) -> validated :class:`Scenario` objects. The only module that reads them.
 
 A scenario is validated once here (types, shapes, ranges, unknown keys) and once more when
-its numerical objects are built (:mod:`mjftc.scenario.assemble`: generator, matrices, expressions); every
-error is a :class:`~mjftc.errors.ScenarioError` whose one-line message names the field, the
-value and the fix. ``dump_scenario`` writes every default out, so a resolved scenario file
-repeats a run exactly.
+its numerical objects are built (:mod:`mjftc.scenario.assemble`: generator, matrices,
+expressions); every error is a :class:`~mjftc.errors.ScenarioError` whose one-line message
+names the field, the value and the fix. ``dump_scenario`` writes every default out, so a
+resolved scenario file repeats a run exactly.
 """
 
 from __future__ import annotations

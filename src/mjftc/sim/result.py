@@ -105,13 +105,13 @@ class SimResult:
         return df
 
     def metrics(self, run: int = 0) -> dict:
-        """The metrics of ``metrics.json`` for one run (see :mod:`mjftc.metrics`)."""
-        from ..metrics import run_metrics
+        """The metrics of ``metrics.json`` for one run (see :mod:`mjftc.analysis.metrics`)."""
+        from ..analysis.metrics import run_metrics
 
         return run_metrics(self, run)
 
     def plot(self, outdir, run: int = 0, **kw):
         """Write the figures of one run (Figs. 5-8) to ``outdir``; returns the paths."""
-        from ..plots import plot_run
+        from ..report.figures import plot_run
 
         return plot_run(self, outdir, run=run, **kw)
