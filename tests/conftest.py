@@ -37,5 +37,7 @@ def matrices_scenario(**over):
         "simulation": {"horizon": 1.0, "control_rate": 200.0, "substeps": 4},
     }
     for k, v in over.items():
-        d[k] = {**d.get(k, {}), **v} if isinstance(v, dict) else v
+        # a section of another law replaces the default one (it holds only its own gains)
+        other_law = isinstance(v, dict) and "law" in v and v["law"] != d.get(k, {}).get("law")
+        d[k] = {**d.get(k, {}), **v} if isinstance(v, dict) and not other_law else v
     return scenario_from_dict(d, "test")

@@ -24,14 +24,15 @@ if "numpy" not in _sys.modules:
 
 from .api import load_scenario, simulate  # noqa: E402
 from .errors import (  # noqa: E402
-                     DesignInfeasible,
-                     GainsError,
-                     MjftcError,
-                     ScenarioError,
-                     SimulationDiverged,
-                     UsageError,
+    DesignInfeasible,
+    GainsError,
+    MjftcError,
+    ScenarioError,
+    SimulationDiverged,
+    UsageError,
 )
+from .flight import FlightComputer  # noqa: E402
 
 __version__ = "0.1.0"
-__all__ = ["load_scenario", "simulate", "MjftcError", "ScenarioError", "GainsError",
-           "UsageError", "DesignInfeasible", "SimulationDiverged", "__version__"]
+__all__ = ["load_scenario", "simulate", "FlightComputer", "MjftcError", "ScenarioError",
+           "GainsError", "UsageError", "DesignInfeasible", "SimulationDiverged", "__version__"]

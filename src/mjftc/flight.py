@@ -61,6 +61,17 @@ class FlightComputer:
         sc, pb = prepare(scenario)
         if gains is not None:
             pb = build_problem(sc, gains)
+        self._setup(pb, params)
+
+    @classmethod
+    def from_problem(cls, problem, params=None) -> FlightComputer:
+        """The flight computer of an assembled :class:`~mjftc.scenario.assemble.Problem`."""
+        fc = cls.__new__(cls)
+        fc._setup(problem, params)
+        return fc
+
+    def _setup(self, pb, params) -> None:
+        sc = pb.scenario
         self.scenario, self.problem = sc, pb
         self.system = pb.system
         self.Ts = pb.Ts
