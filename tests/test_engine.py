@@ -39,23 +39,25 @@ def test_single_mode_linear_part_matches_matrix_exponential():
     assert np.max(np.abs(x - ref)) / scale < 1e-9
 
 
-def _piecewise_reference(pb, res, switch_times, modes):
-    """solve_ivp between samples and switch instants, u held from the record, exact f and g."""
+def _piecewise_reference(pb, res, switch_times, modes, breaks=()):
+    """solve_ivp between samples, switch instants and signal breaks, u held from the record,
+    exact f and g (each piece up to its break)."""
     sysm, sig = pb.system, pb.signals
     Ts, x = pb.Ts, res.x[0]
     ref = np.empty_like(x)
     ref[0] = x[0]
     for k in range(len(x) - 1):
         t0, t1 = k * Ts, (k + 1) * Ts
-        cuts = [t0] + [s for s in switch_times if t0 < s < t1] + [t1]
+        inner = {s for s in (*switch_times, *breaks) if t0 < s < t1}
+        cuts = [t0, *sorted(inner), t1]
         xk = ref[k]
         for a, b in zip(cuts[:-1], cuts[1:], strict=True):
             i = modes[np.searchsorted(switch_times, a, side="right") - 1]
             u = res.u[0, k]
 
-            def rhs(t, z, i=i, u=u):
-                f = sig.evaluate("f", [t])[0]
-                g = sig.evaluate("g", [t])[0]
+            def rhs(t, z, i=i, u=u, b=b):
+                f = sig.evaluate("f", [t], left=t >= b)[0]
+                g = sig.evaluate("g", [t], left=t >= b)[0]
                 return sysm.A[i] @ z + sysm.B[i] @ (u + f) + sysm.F[i] @ g
 
             sol = scipy.integrate.solve_ivp(rhs, (a, b), xk, rtol=1e-12, atol=1e-14,
@@ -77,6 +79,27 @@ def test_switching_with_signals_matches_solve_ivp_piecewise():
     ref = _piecewise_reference(pb, res, sw, md)
     err = np.max(np.abs(res.x[0] - ref)) / np.max(np.abs(ref))
     assert err < 1e-8, err
+
+
+def test_step_signals_match_solve_ivp_on_and_between_samples():
+    """Faults that jump on a sample (0.2 s) and between samples (0.2537 s, 0.41 s in f): each
+    integration step sees the piece of its own interval (its end: the left limit), so the
+    engine matches solve_ivp integrated piece by piece to RK4 accuracy. (Taking the next
+    piece in a step's last RK4 stage, as before, is an error of order Ts |jump| / 6.)"""
+    sc = matrices_scenario(
+        markov={"generator": [[0.0]], "initial_mode": 1},
+        signals={"s1": [{"until": 0.2, "expr": "0"}, {"expr": "1.5"}],
+                 "s2": [{"until": 0.2537, "expr": "0.5*t"}, {"expr": "-1"}],
+                 "s3": [{"until": 0.41, "expr": "0"}, {"expr": "2*cos(t)"}]},
+        channels={"g": ["s1", "s2"], "f": ["s3", "0"]},
+        simulation={"horizon": 0.6, "control_rate": 100.0, "substeps": 8})
+    sc.plant.A, sc.plant.B = [sc.plant.A[0]], [sc.plant.B[0]]
+    pb = build_problem(sc)
+    np.testing.assert_array_equal(pb.signals.breaks(), [0.2, 0.2537, 0.41])
+    path = ModePath(np.zeros(1), np.zeros(1, int), pb.horizon)
+    res = simulate_problem(pb, seed=0, paths=[path])
+    ref = _piecewise_reference(pb, res, [0.0], [0], breaks=pb.signals.breaks())
+    assert np.max(np.abs(res.x[0] - ref)) < 1e-10
 
 
 def test_batch_of_one_equals_member_of_batch(paper):
