@@ -139,6 +139,39 @@ def kernel_cached(problem: Problem) -> bool:
     return is_compiled(structure(problem)[0])
 
 
+def _draws(problem: Problem, seed: int, idx: np.ndarray, paths):
+    """Initial states (n, R), parameters (P, R) and mode paths of runs ``idx``."""
+    R = len(idx)
+    x0 = np.empty((problem.system.n, R))
+    prm = np.zeros((max(len(problem.param_names), 1), R))
+    drawn = []
+    for q, run in enumerate(idx):
+        _, xi, pi, path = problem.draw_run(seed, int(run))
+        x0[:, q] = xi
+        if len(problem.param_names):
+            prm[:, q] = pi
+        drawn.append(path if paths is None else paths[q])
+    return x0, prm, drawn
+
+
+def _signal_tables(problem: Problem, prm0: np.ndarray):
+    """(tab_g, tab_f, tab_gl, tab_fl): the time-only signals on the half-step grid, and their
+    left limits (a step's end), shared by all runs (KernelArgs)."""
+    s, Ts, K = problem.signals, problem.Ts, problem.nsteps
+    S = int(problem.scenario.simulation.substeps)
+    if problem.per_run_signals:
+        return (np.zeros((1, 1)),) * 4
+
+    def table():
+        tj = np.arange(2 * S * (K + 1) + 1) * (0.5 * Ts / S)
+        tl = _snap_to_breaks(tj, s.breaks(), 1e-9 * Ts / S)
+        return tuple(np.ascontiguousarray(s.evaluate(ch, tt, prm0, left=lf))
+                     for ch, tt, lf in (("g", tj, False), ("f", tj, False),
+                                        ("g", tl, True), ("f", tl, True)))
+
+    return _memo("signals", (*s.content(), prm0, Ts, K, S), table)
+
+
 def simulate_problem(
     problem: Problem,
     *,
@@ -160,77 +193,46 @@ def simulate_problem(
     """
     idx = np.arange(runs) if isinstance(runs, (int, np.integer)) else np.asarray(runs, int)
     R = len(idx)
-    sysm, g, so = problem.system, problem.gains, problem.second_order
+    sysm, g, so, s = problem.system, problem.gains, problem.second_order, problem.signals
     n, m, r = sysm.n, sysm.m, sysm.r
-    x0 = np.empty((n, R))
-    P = max(len(problem.param_names), 1)
-    prm = np.zeros((P, R))
-    drawn = []
-    for q, run in enumerate(idx):
-        i0, xi, pi, path = problem.draw_run(seed, int(run))
-        if paths is not None:
-            path = paths[q]
-        x0[:, q] = xi
-        if len(problem.param_names):
-            prm[:, q] = pi
-        drawn.append(path)
-    xh0 = np.repeat(problem.xhat0[:, None], R, axis=1)
-    gh0 = np.repeat(problem.ghat0[:, None], R, axis=1)
+    x0, prm, drawn = _draws(problem, seed, idx, paths)
     pt, pm, poff = mode_path_arrays(drawn)
     Ts, K = problem.Ts, problem.nsteps
-    S = int(problem.scenario.simulation.substeps)
     Phi, Gu, Ge, Kg = _observer(problem)
     nrec = K // record_every + 1
     # the kernel writes (time, component, run), runs innermost like its lanes; users get
     # (run, time, component) views of the same memory
-    o_mode = _buffer("mode", (nrec, R), np.int64)
-    o_x = _buffer("x", (nrec, n, R))
-    o_xh = _buffer("xhat", (nrec, n, R))
-    o_g = _buffer("g", (nrec, r, R))
-    o_gh = _buffer("ghat", (nrec, r, R))
-    o_u = _buffer("u", (nrec, m, R))
-    status = np.empty(R, np.int64)
-    dstep = np.empty(R, np.int64)
-    dstate = np.empty(R, np.int64)
-    s = problem.signals
+    o = {nm: _buffer(nm, shape, dt) for nm, shape, dt in (
+        ("mode", (nrec, R), np.int64), ("x", (nrec, n, R), np.float64),
+        ("xhat", (nrec, n, R), np.float64), ("g", (nrec, r, R), np.float64),
+        ("ghat", (nrec, r, R), np.float64), ("u", (nrec, m, R), np.float64))}
+    status, dstep, dstate = (np.empty(R, np.int64) for _ in range(3))
     breaks = s.breaks()
-    brk = np.append(breaks[breaks > 0], np.inf)
-    if problem.per_run_signals:
-        tab_g = tab_f = tab_gl = tab_fl = np.zeros((1, 1))
-    else:  # time-only signals, tabulated once on the half-step grid, shared by all runs
-        prm0 = prm[:, 0] if R else np.zeros(P)
-
-        def table():
-            tj = np.arange(2 * S * (K + 1) + 1) * (0.5 * Ts / S)
-            tl = _snap_to_breaks(tj, breaks, 1e-9 * Ts / S)
-            return tuple(np.ascontiguousarray(s.evaluate(ch, tt, prm0, left=lf))
-                         for ch, tt, lf in (("g", tj, False), ("f", tj, False),
-                                            ("g", tl, True), ("f", tl, True)))
-
-        tab_g, tab_f, tab_gl, tab_fl = _memo("signals", (*s.content(), prm0, Ts, K, S), table)
+    tab_g, tab_f, tab_gl, tab_fl = _signal_tables(
+        problem, prm[:, 0] if R else np.zeros(prm.shape[0]))
     st, kinds = structure(problem, (Phi, Gu, Ge, Kg))
-    run_kernel = kernel_for(st)
     ctrl = problem.controller
-    run_kernel(*KernelArgs(
+    kernel_for(st)(*KernelArgs(
         A=sysm.A, B=sysm.B, F=sysm.F, C=sysm.C, Phi=Phi, Gu=Gu, Ge=Ge, K=Kg,
         zeta=float(g.zeta), law=st.laws.index(ctrl.name), A21=so.A21, A22=so.A22,
         B2pinv=so.B2pinv, F2=so.F2, xd=ctrl.xd, cvals=np.ascontiguousarray(ctrl.kernel_values()),
         code=s.code, consts=s.consts, starts=s.starts, cstarts=s.cstarts,
         g0=s.channels["g"].start, g1=s.channels["g"].stop, f0=s.channels["f"].start,
         f1=s.channels["f"].stop, params=prm, per_run_signals=problem.per_run_signals,
-        tab_g=tab_g, tab_f=tab_f, tab_gl=tab_gl, tab_fl=tab_fl, brk=brk, path_t=pt, path_m=pm,
-        path_off=poff,
-        x0=np.ascontiguousarray(x0), xhat0=xh0, ghat0=gh0, Ts=Ts, nsteps=K, S=S,
+        tab_g=tab_g, tab_f=tab_f, tab_gl=tab_gl, tab_fl=tab_fl,
+        brk=np.append(breaks[breaks > 0], np.inf), path_t=pt, path_m=pm, path_off=poff,
+        x0=np.ascontiguousarray(x0),
+        xhat0=np.repeat(problem.xhat0[:, None], R, axis=1),
+        ghat0=np.repeat(problem.ghat0[:, None], R, axis=1),
+        Ts=Ts, nsteps=K, S=int(problem.scenario.simulation.substeps),
         rec_every=int(record_every), bound=float(problem.scenario.simulation.divergence_bound),
-        o_mode=o_mode, o_x=o_x, o_xhat=o_xh, o_g=o_g, o_ghat=o_gh, o_u=o_u, status=status,
-        div_step=dstep, div_state=dstate,
+        o_mode=o["mode"], o_x=o["x"], o_xhat=o["xhat"], o_g=o["g"], o_ghat=o["ghat"],
+        o_u=o["u"], status=status, div_step=dstep, div_state=dstate,
         **dict(zip(("kA", "kB", "kF", "kC", "kK", "kPhi", "kGu", "kGe", "kA21", "kA22", "kF2",
                     "kB2"), kinds, strict=True)),
     ).values())
-    t = np.arange(nrec) * record_every * Ts
+    view = {k: v.transpose(2, 0, 1) for k, v in o.items() if k != "mode"}
     return SimResult(
-        problem=problem, seed=int(seed), runs=idx, t=t,
-        mode=o_mode.T, x=o_x.transpose(2, 0, 1), xhat=o_xh.transpose(2, 0, 1),
-        g=o_g.transpose(2, 0, 1), ghat=o_gh.transpose(2, 0, 1), u=o_u.transpose(2, 0, 1),
-        diverged=status.astype(bool),
+        problem=problem, seed=int(seed), runs=idx, t=np.arange(nrec) * record_every * Ts,
+        mode=o["mode"].T, **view, diverged=status.astype(bool),
         div_step=dstep, div_state=dstate, paths=drawn, record_every=int(record_every))
