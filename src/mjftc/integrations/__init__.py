@@ -1,0 +1,6 @@
+"""Bridges to other libraries, each an optional dependency imported only when used.
+
+* :mod:`mjftc.integrations.control`: python-control (``pip install 'mjftc[control]'``):
+  a scenario from per-mode ``control.StateSpace`` plants, and the flight computer as a
+  discrete-time ``control.NonlinearIOSystem``.
+"""
