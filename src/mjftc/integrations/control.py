@@ -101,7 +101,7 @@ def _output_names(system) -> list[str]:
 
 def _mode_index(v: float, N: int, t: float) -> int:
     if not np.isfinite(v) or not 1 <= round(float(v)) <= N:
-        raise UsageError(f"input 'mode' = {v!r} at t = {t:g} s: must hold a mode 1..{N} "
+        raise UsageError(f"input 'mode' = {float(v)!r} at t = {t:g} s: must hold a mode 1..{N} "
                          "(modes are numbered from 1)")
     return int(round(float(v))) - 1
 
