@@ -32,7 +32,9 @@ from .errors import (  # noqa: E402
     UsageError,
 )
 from .flight import FlightComputer  # noqa: E402
+from .integrations.control import scenario_from_control  # noqa: E402  (python-control: lazily)
 
 __version__ = "0.1.0"
-__all__ = ["load_scenario", "simulate", "FlightComputer", "MjftcError", "ScenarioError",
-           "GainsError", "UsageError", "DesignInfeasible", "SimulationDiverged", "__version__"]
+__all__ = ["load_scenario", "simulate", "FlightComputer", "scenario_from_control", "MjftcError",
+           "ScenarioError", "GainsError", "UsageError", "DesignInfeasible", "SimulationDiverged",
+           "__version__"]

@@ -21,11 +21,33 @@ from pydantic import Field, model_validator
 from ..components import Component, Registry, Strict
 from .adaptive import discretize_observer
 
-__all__ = ["OBSERVERS", "ObserverLaw", "ObserverParams", "FAFEParams", "FAFEObserver",
-           "ConventionalObserver"]
+__all__ = ["OBSERVERS", "fafe_correct", "fafe_predict", "ObserverLaw", "ObserverParams",
+           "FAFEParams", "FAFEObserver", "ConventionalObserver"]
 
 #: every observer law, by ``observer.law``
 OBSERVERS = Registry("observer law", "observer", "law", "fafe")
+
+
+def fafe_correct(C, K, zeta: float, xhat, eta, first: bool, y):
+    """The FAFE estimates at a sample with one mode's matrices (pure): e_y = y - C xhat,
+    s = K e_y (K = Lambda T_i), on the first sample eta -> eta - zeta s (so that ghat_0 is
+    the given initial estimate), ghat = eta + zeta s (eq. (28) integrated).
+    Returns (ghat, eta, e_y)."""
+    ey = np.asarray(y, float) - C @ np.asarray(xhat, float)
+    s = K @ ey
+    eta = np.asarray(eta, float)
+    if first:
+        eta = eta - zeta * s
+    return eta + zeta * s, eta, ey
+
+
+def fafe_predict(Phi, Gu, Ge, xhat, eta, v, ey):
+    """The observer state z = [xhat; eta] at the next sample with one mode's matrices
+    (pure): z = Phi z + Gu v + Ge e_y, v = u + f held. Returns (xhat, eta)."""
+    n = len(xhat)
+    z = np.concatenate([np.asarray(xhat, float), np.asarray(eta, float)])
+    z = Phi @ z + Gu @ np.asarray(v, float) + Ge @ ey
+    return z[:n], z[n:]
 
 
 class ObserverParams(Strict):
@@ -119,12 +141,9 @@ class FAFEObserver(ObserverLaw):
     def correct(self, y, mode: int):
         """The estimates (xhat_k, ghat_k) at the sample: e_y = y - C_i xhat,
         ghat = eta + zeta Lambda T_i e_y (eq. (28) integrated). ``mode`` 0-based."""
-        ey = np.asarray(y, float) - self.system.C[mode] @ self.xhat
-        s = self.K[mode] @ ey
-        if self._first:  # eta_0 such that ghat_0 is the given initial estimate
-            self.eta = self.eta - self.zeta * s
-            self._first = False
-        self.ghat = self.eta + self.zeta * s
+        self.ghat, self.eta, ey = fafe_correct(self.system.C[mode], self.K[mode], self.zeta,
+                                               self.xhat, self.eta, self._first, y)
+        self._first = False
         self._pending = (mode, ey)
         return self.xhat, self.ghat
 
@@ -133,10 +152,8 @@ class FAFEObserver(ObserverLaw):
         if self._pending is None:
             raise RuntimeError("predict() before correct(): give the sample first")
         mode, ey = self._pending
-        n = self.system.n
-        z = np.concatenate([self.xhat, self.eta])
-        z = self.Phi[mode] @ z + self.Gu[mode] @ np.asarray(v, float) + self.Ge[mode] @ ey
-        self.xhat, self.eta = z[:n], z[n:]
+        self.xhat, self.eta = fafe_predict(self.Phi[mode], self.Gu[mode], self.Ge[mode],
+                                           self.xhat, self.eta, v, ey)
         self._pending = None
 
     # ------------------------------------------------------------------ kernel code
