@@ -89,14 +89,14 @@ class Generator:
             if np.any(off < 0):
                 j = int(np.argmin(np.where(np.arange(n) == i, np.inf, P[i])))
                 raise ScenarioError(
-                    f"{field}: row {i + 1} has negative rate {P[i, j]!r} to mode {j + 1}; "
+                    f"{field}: row {i + 1} has negative rate {float(P[i, j])!r} to mode {j + 1}; "
                     "off-diagonal rates must be >= 0"
                 )
             s = P[i].sum()
             if abs(s) > ROW_SUM_RTOL * scale:
                 raise ScenarioError(
-                    f"{field}: row {i + 1} sums to {s!r}, not 0; set the diagonal to "
-                    f"{-off.sum()!r} (minus the sum of the row's other rates)"
+                    f"{field}: row {i + 1} sums to {float(s)!r}, not 0; set the diagonal to "
+                    f"{float(-off.sum())!r} (minus the sum of the row's other rates)"
                 )
         self.Pi = P
         self.n_modes = n
