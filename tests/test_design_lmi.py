@@ -8,11 +8,12 @@ import pytest
 import scipy.linalg
 
 from mjftc.design.certify import certify
-from mjftc.design.lmi import Nonlinearity, design_cached, design_lmi, theorem1_phi
+from mjftc.design.lmi import Nonlinearity, design_lmi, theorem1_phi
 from mjftc.errors import DesignInfeasible, UsageError
 from mjftc.estimation.adaptive import error_matrix
 from mjftc.model.markov import Generator
 from mjftc.model.system import MarkovJumpSystem
+from mjftc.scenario.design_cache import design_cached
 
 
 def small_system(Pi=((0.0,),), A=None, C=None):

@@ -43,3 +43,21 @@ def test_cli_words_library_parameters_as_flags():
     # only whole names, and only the command's own
     assert to_flags("a campaign of 20 runs, not 30; workers=2 chunk_runs=3", p) == \
         "a campaign of 20 runs, not 30; workers=2 chunk_runs=3"
+
+
+def test_numerics_do_no_file_io():
+    """model, design, estimation, control never open, read or write a file (scenario/ reads
+    gains files and keeps the design cache, report/ writes)."""
+    import re
+    from pathlib import Path
+
+    import mjftc
+
+    root = Path(mjftc.__file__).parent
+    pat = re.compile(r"\b(open\(|read_text|write_text|read_bytes|write_bytes|atomic_write|"
+                     r"json\.load|json\.dump\(|np\.save|np\.load)")
+    found = [f"{f.relative_to(root)}:{k}: {line.strip()}"
+             for pkg in ("model", "design", "estimation", "control")
+             for f in (root / pkg).rglob("*.py")
+             for k, line in enumerate(f.read_text().splitlines(), 1) if pat.search(line)]
+    assert not found, "\n".join(found)

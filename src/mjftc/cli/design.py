@@ -40,7 +40,7 @@ def design_command(
 ):
     """Design observer gains from Theorem 1 (eq. (42)) and write them with their certificate."""
     from ..design.lmi import _solver_name, design_lmi
-    from ..estimation.gains import save_gains
+    from ..report.gains_file import save_gains
 
     _solver_name(solver)
     if margin is not None and not (np.isfinite(margin) and margin >= 0):
@@ -73,7 +73,7 @@ def verify_command(
 ):
     """Certify gains independently: eigenvalues, exact mean-square stability, LMI residuals."""
     from ..design.certify import certify
-    from ..estimation.gains import load_gains
+    from ..scenario.gains_file import load_gains
 
     if plot is not None and plot.exists() and not plot.is_dir():
         raise UsageError(f"--plot {str(plot)!r} is a file; give a directory")

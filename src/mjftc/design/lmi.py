@@ -69,8 +69,7 @@ import numpy as np
 from ..errors import DesignInfeasible, UsageError
 from ..estimation.gains import ObserverGains
 
-__all__ = ["Nonlinearity", "SOLVERS", "check_preconditions", "design_lmi", "design_cached",
-           "theorem1_phi"]
+__all__ = ["Nonlinearity", "SOLVERS", "check_preconditions", "design_lmi", "theorem1_phi"]
 
 #: accepted solver names -> (cvxpy name, how to install)
 SOLVERS = {
@@ -396,24 +395,3 @@ def _snapshot(Q, Y, T, O, k, mm, Phis):
             [np.array(t.value) for t in T], [np.array(o.value) for o in O],
             None if k is None else np.array(k.value), None if mm is None else np.array(mm.value),
             [float(np.max(np.linalg.eigvalsh(p.value))) for p in Phis])
-
-
-def design_cached(scenario, system) -> ObserverGains:
-    """:func:`design_lmi` with the scenario's observer settings, cached on disk.
-
-    The key hashes the scenario's plant, markov and observer sections (and Ts); a cached
-    file is loaded and re-certified before use, and redesigned if it fails.
-    """
-    from .cache import cache_get, cache_put, design_key
-    from .certify import certify
-
-    ob = scenario.observer
-    Ts = 1.0 / scenario.simulation.control_rate
-    key = design_key(scenario, "lmi", {"v": CACHE_VERSION})
-    g = cache_get(key, system)
-    if g is not None and certify(system, g, Ts=Ts).certified:
-        return g
-    g = design_lmi(system, zeta=ob.zeta, Lambda_scale=ob.lmi_lambda, margin=ob.lmi_margin,
-                   decay=ob.lmi_decay, max_decay=ob.lmi_max_decay and not ob.lmi_decay, Ts=Ts)
-    cache_put(key, g)
-    return g

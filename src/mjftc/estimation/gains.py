@@ -2,7 +2,8 @@
 (r x r, symmetric positive definite) and zeta >= 0 (zeta = 0 is the conventional adaptive law).
 
 The JSON format (``mjftc-gains/1``), read by ``simulate`` and ``verify``, written by
-``design``::
+``design``. Pure data: the files are read by :mod:`mjftc.scenario.gains_file` and written by
+:mod:`mjftc.report.gains_file`::
 
     {"format": "mjftc-gains/1",
      "modes": [{"mode": 1, "L": [[...]], "T": [[...]], "Q": [[...]], "O": [[...]]}, ...],
@@ -14,16 +15,14 @@ The JSON format (``mjftc-gains/1``), read by ``simulate`` and ``verify``, writte
 
 from __future__ import annotations
 
-import json
 import math
 from dataclasses import dataclass, field, replace
-from pathlib import Path
 
 import numpy as np
 
 from ..errors import GainsError
 
-__all__ = ["ObserverGains", "load_gains", "save_gains", "FORMAT"]
+__all__ = ["ObserverGains", "gains_from_json", "FORMAT"]
 
 FORMAT = "mjftc-gains/1"
 
@@ -104,7 +103,7 @@ def gains_from_json(data, where: str = "gains") -> ObserverGains:
     for key in ("modes", "Lambda", "zeta"):
         if key not in data:
             raise GainsError(f"{where}: missing key {key!r}; the format is {FORMAT} "
-                             "(see 'mjftc design --help')")
+                             "(described in mjftc.estimation.gains)")
     modes = data["modes"]
     if not isinstance(modes, list) or not modes:
         raise GainsError(f"{where}.modes: must be a non-empty list, one entry per mode")
@@ -142,31 +141,3 @@ def gains_from_json(data, where: str = "gains") -> ObserverGains:
     return ObserverGains(np.stack(Ls), np.stack(Ts), Lam, float(zeta),
                          np.stack(Qs) if Qs else None, np.stack(Os) if Os else None,
                          design if isinstance(design, dict) else {})
-
-
-def load_gains(path, system=None) -> ObserverGains:
-    """Read a gains file; with ``system``, also check that its shapes fit."""
-    path = Path(path)
-    try:
-        text = path.read_text()
-    except FileNotFoundError:
-        raise GainsError(f"gains file {str(path)!r} not found; give an existing file or make "
-                         "one with 'mjftc design'") from None
-    except OSError as exc:
-        raise GainsError(f"gains file {str(path)!r} cannot be read ({exc.strerror})") from None
-    try:
-        data = json.loads(text)
-    except json.JSONDecodeError as exc:
-        raise GainsError(f"gains file {str(path)!r}: invalid JSON at line {exc.lineno} "
-                         f"column {exc.colno} ({exc.msg})") from None
-    g = gains_from_json(data, where=f"gains file {path.name}")
-    if system is not None:
-        g.check_fits(system, where=f"gains file {path.name}")
-    return g
-
-
-def save_gains(gains: ObserverGains, path) -> None:
-    """Write atomically (temporary name, then rename)."""
-    from ..io import atomic_write_text
-
-    atomic_write_text(Path(path), json.dumps(gains.to_json(), indent=1) + "\n")

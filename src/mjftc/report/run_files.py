@@ -9,10 +9,10 @@ from pathlib import Path
 
 import numpy as np
 
-from ..estimation.gains import save_gains
 from ..io import atomic_write_text, staged_dir
 from ..scenario.schema import dump_scenario
 from .figures import plot_run
+from .gains_file import save_gains
 
 __all__ = ["write_run", "write_run_files", "csv_text"]
 

@@ -13,11 +13,13 @@ import numpy as np
 from ..control import CONTROLLERS, ControllerLaw
 from ..errors import ScenarioError
 from ..estimation.fafe import OBSERVERS
-from ..estimation.gains import ObserverGains, load_gains
+from ..estimation.gains import ObserverGains
 from ..model.markov import Generator, ModePath, run_rng
 from ..model.plants import PLANTS
 from ..model.signals import SignalSet, compile_signals
 from ..model.system import MarkovJumpSystem, SecondOrderForm
+from .design_cache import cache_get, cache_put, design_cached, design_key
+from .gains_file import load_gains
 from .schema import Scenario
 
 __all__ = ["Problem", "build_problem", "build_system"]
@@ -120,12 +122,8 @@ def _gains(sc: Scenario, system: MarkovJumpSystem) -> ObserverGains:
         g = load_gains(sc.resolve_path(ob.gains_file), system)
         return g if zeta == ob.zeta else g.with_zeta(zeta)
     if ob.design == "lmi":
-        from ..design.lmi import design_cached
-
         g = design_cached(sc, system)
         return g if zeta == ob.zeta else g.with_zeta(zeta)
-    from ..design.cache import cache_get, cache_put, design_key
-
     key = design_key(sc, "poles")
     g = cache_get(key, system)
     if g is None:

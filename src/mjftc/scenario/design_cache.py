@@ -1,9 +1,11 @@
-"""A small on-disk cache of designed gains, keyed by what the design depends on.
+"""A small on-disk cache of designed gains, keyed by what the design depends on, and
+:func:`design_cached`, which decides from a scenario which design to run and caches it.
 
 Designs are deterministic functions of the plant, the mode generator, the observer section
 and the sample rate; re-computing them costs little but importing their tools can cost a
 second per process (scipy.signal, cvxpy). Entries live in ``$MJFTC_CACHE`` or
-``~/.cache/mjftc/gains/``, are written atomically, and a damaged entry is ignored.
+``~/.cache/mjftc/gains/``, are written atomically, and a damaged entry is ignored. The design
+layer (:mod:`mjftc.design`) only computes; the files are kept here.
 """
 
 from __future__ import annotations
@@ -15,7 +17,7 @@ from pathlib import Path
 
 from ..estimation.gains import ObserverGains, gains_from_json
 
-__all__ = ["design_key", "cache_get", "cache_put", "cache_dir"]
+__all__ = ["design_key", "cache_get", "cache_put", "cache_dir", "design_cached"]
 
 VERSION = 1
 
@@ -50,3 +52,25 @@ def cache_put(key: str, gains: ObserverGains) -> None:
         atomic_write_text(cache_dir() / f"{key}.json", json.dumps(gains.to_json()))
     except OSError:
         pass  # a read-only home is no reason to fail a design
+
+
+def design_cached(scenario, system) -> ObserverGains:
+    """:func:`mjftc.design.lmi.design_lmi` with the scenario's observer settings, cached on
+    disk.
+
+    The key hashes the scenario's plant, markov and observer sections (and Ts); a cached
+    file is loaded and re-certified before use, and redesigned if it fails.
+    """
+    from ..design.certify import certify
+    from ..design.lmi import CACHE_VERSION, design_lmi
+
+    ob = scenario.observer
+    Ts = 1.0 / scenario.simulation.control_rate
+    key = design_key(scenario, "lmi", {"v": CACHE_VERSION})
+    g = cache_get(key, system)
+    if g is not None and certify(system, g, Ts=Ts).certified:
+        return g
+    g = design_lmi(system, zeta=ob.zeta, Lambda_scale=ob.lmi_lambda, margin=ob.lmi_margin,
+                   decay=ob.lmi_decay, max_decay=ob.lmi_max_decay and not ob.lmi_decay, Ts=Ts)
+    cache_put(key, g)
+    return g
