@@ -43,6 +43,24 @@ def test_cli_words_library_parameters_as_flags():
     # only whole names, and only the command's own
     assert to_flags("a campaign of 20 runs, not 30; workers=2 chunk_runs=3", p) == \
         "a campaign of 20 runs, not 30; workers=2 chunk_runs=3"
+    assert to_flags("try a smaller `dry_run` or `seed`, or `workers`", p) == \
+        "try a smaller --dry-run or --seed, or `workers`"
+
+
+def test_numerics_name_no_cli_flags():
+    """The numerics' messages name parameters, not flags (``--margin``): the CLI words them."""
+    import re
+    from pathlib import Path
+
+    import mjftc
+
+    root = Path(mjftc.__file__).parent
+    found = [f"{f.relative_to(root)}:{k}: {line.strip()}"
+             for pkg in ("model", "design", "estimation", "control", "sim")
+             for f in (root / pkg).rglob("*.py")
+             for k, line in enumerate(f.read_text().splitlines(), 1)
+             if re.search(r"(?<![\w-])--[a-z]", line)]
+    assert not found, "\n".join(found)
 
 
 def test_numerics_do_no_file_io():

@@ -42,12 +42,15 @@ def guarded(fn):
 
 def to_flags(message: str, params) -> str:
     """``message`` with the library's parameter names worded as flags: ``runs=0`` becomes
-    ``--runs 0``, ``resume=True`` ``--resume``, ``observers:`` ``--observers:`` (only the
-    names in ``params``, the command's options of the same name)."""
+    ``--runs 0``, ``resume=True`` ``--resume``, ``observers:`` ``--observers:``, a quoted
+    ```margin``` ``--margin`` (only the names in ``params``, the command's options of the
+    same name)."""
     names = "|".join(re.escape(p) for p in params)
-    pat = re.compile(rf"(?<![\w-])({names})(=True\b|=|:)")
+    pat = re.compile(rf"(?<![\w-])({names})(=True\b|=|:)|`({names})`")
 
     def flag(m):
+        if m[3] is not None:
+            return "--" + m[3].replace("_", "-")
         f = "--" + m[1].replace("_", "-")
         return {"=True": f, "=": f + " ", ":": f + ":"}[m[2]]
 
@@ -55,12 +58,13 @@ def to_flags(message: str, params) -> str:
 
 
 @contextlib.contextmanager
-def flag_terms(*params: str):
-    """Re-word a :class:`UsageError` of the library raised inside the block in this
-    command's flags (:func:`to_flags`); the library names its parameters, not our flags."""
+def flag_terms(*params: str, errors: tuple[type[MjftcError], ...] = (UsageError,)):
+    """Re-word an error of the library raised inside the block (a :class:`UsageError`, or
+    any of ``errors``) in this command's flags (:func:`to_flags`); the library names its
+    parameters, not our flags."""
     try:
         yield
-    except UsageError as exc:
+    except errors as exc:
         exc.args = (to_flags(str(exc), params),)
         raise
 

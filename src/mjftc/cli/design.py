@@ -13,8 +13,8 @@ from typing import Annotated
 import numpy as np
 import typer
 
-from ..errors import UsageError
-from .common import guarded
+from ..errors import DesignInfeasible, UsageError
+from .common import flag_terms, guarded
 
 __all__ = ["register", "design_command", "verify_command"]
 
@@ -42,7 +42,8 @@ def design_command(
     from ..design.lmi import _solver_name, design_lmi
     from ..report.gains_file import save_gains
 
-    _solver_name(solver)
+    with flag_terms("solver"):
+        _solver_name(solver)
     if margin is not None and not (np.isfinite(margin) and margin >= 0):
         raise UsageError(f"--margin {margin!r}: must be a finite number >= 0")
     if decay is not None and not (np.isfinite(decay) and decay >= 0):
@@ -54,9 +55,11 @@ def design_command(
     sc, system = _load(scenario)
     ob = sc.observer
     Ts = 1.0 / sc.simulation.control_rate
-    g = design_lmi(system, zeta=ob.zeta, Lambda_scale=ob.lmi_lambda, solver=solver,
-                   margin=ob.lmi_margin if margin is None else margin,
-                   decay=ob.lmi_decay if decay is None else decay, max_decay=max_decay, Ts=Ts)
+    with flag_terms("solver", "margin", "decay", errors=(UsageError, DesignInfeasible)):
+        g = design_lmi(system, zeta=ob.zeta, Lambda_scale=ob.lmi_lambda, solver=solver,
+                       margin=ob.lmi_margin if margin is None else margin,
+                       decay=ob.lmi_decay if decay is None else decay, max_decay=max_decay,
+                       Ts=Ts)
     save_gains(g, out)
     d = g.design
     typer.echo(f"wrote {out}: solver {d['solver']} ({d['status']}), "

@@ -99,10 +99,10 @@ def _solver_name(solver: str) -> str:
 
     key = str(solver).lower()
     if key not in SOLVERS:
-        raise UsageError(f"--solver {solver!r}: unknown; choose one of {', '.join(SOLVERS)}")
+        raise UsageError(f"solver={solver!r}: unknown; choose one of {', '.join(SOLVERS)}")
     name, how = SOLVERS[key]
     if name not in cp.installed_solvers():
-        raise UsageError(f"--solver {key}: not installed; install it with '{how}'")
+        raise UsageError(f"solver={key}: not installed; install it with '{how}'")
     return name
 
 
@@ -247,9 +247,9 @@ def design_lmi(system, *, zeta: float, Lambda_scale: float = 1.0, solver: str = 
         if not np.isfinite(v):
             raise UsageError(f"{name} = {v!r}: must be finite")
     if margin < 0:
-        raise UsageError(f"--margin {margin!r}: must be >= 0")
+        raise UsageError(f"margin={margin!r}: must be >= 0")
     if decay < 0:
-        raise UsageError(f"--decay {decay!r}: must be >= 0 (1/s)")
+        raise UsageError(f"decay={decay!r}: must be >= 0 (1/s)")
     if Lambda_scale <= 0 or rho <= 0:
         raise UsageError("Lambda_scale and rho must be > 0")
     if zeta <= 0:
@@ -309,7 +309,7 @@ def design_lmi(system, *, zeta: float, Lambda_scale: float = 1.0, solver: str = 
         if st != "optimal":
             raise DesignInfeasible(
                 f"Theorem 1 LMIs (eq. (42)) with margin {margin:g} and decay {decay:g} 1/s: "
-                f"solver {used} returned status {st!r}; try a smaller --decay or --margin, "
+                f"solver {used} returned status {st!r}; try a smaller `decay` or `margin`, "
                 "or observer.design = \"poles\"")
         a_used, status = float(decay), st
         sol = _snapshot(Q, Y, T, O, k, mm, Phis)
@@ -360,7 +360,7 @@ def design_lmi(system, *, zeta: float, Lambda_scale: float = 1.0, solver: str = 
     if not cert.certified:
         raise DesignInfeasible("Theorem 1 LMIs: the solver returned 'optimal' but the independent "
                                "certificate fails: " + "; ".join(cert.failures)
-                               + "; try a larger --margin or another --solver")
+                               + "; try a larger `margin` or another `solver`")
     return gains
 
 
