@@ -1,6 +1,8 @@
 """Importing and using the library changes nothing global: matplotlib's backend (a notebook
-keeps its inline plots), pyplot unimported, the process's umask untouched."""
+keeps its inline plots), pyplot unimported, the process's umask and environment untouched;
+the BLAS thread count is the command line's to set."""
 
+import os
 import subprocess
 import sys
 import textwrap
@@ -29,6 +31,49 @@ def test_import_and_plot_leave_backend_pyplot_and_umask_alone(tmp_path):
     r = subprocess.run([sys.executable, "-c", CHILD, str(tmp_path / "figs")],
                        capture_output=True, text=True, timeout=600)
     assert r.returncode == 0 and r.stdout.strip() == "ok", r.stderr
+
+
+ENV_CHILD = textwrap.dedent("""
+    import os, sys
+    before = dict(os.environ)
+    import mjftc
+    assert dict(os.environ) == before, "import mjftc changed os.environ"
+    assert "numpy" not in sys.modules, "import mjftc imported numpy"
+    mjftc.simulate, mjftc.load_scenario  # the api, and with it numpy, the schema, the engine
+    import mjftc.report.figures, mjftc.analysis.metrics, mjftc.campaign.runner  # noqa: E401
+    assert "numpy" in sys.modules
+    changed = {k for k in set(before) | set(os.environ) if before.get(k) != os.environ.get(k)}
+    assert not changed, f"importing mjftc's modules changed os.environ: {sorted(changed)}"
+    print("ok")
+""")
+
+
+def test_import_leaves_environment_alone():
+    env = {k: v for k, v in os.environ.items() if k != "OPENBLAS_NUM_THREADS"}
+    r = subprocess.run([sys.executable, "-c", ENV_CHILD], capture_output=True, text=True,
+                       timeout=600, env=env)
+    assert r.returncode == 0 and r.stdout.strip() == "ok", r.stderr
+
+
+CLI_CHILD = textwrap.dedent("""
+    import os, sys
+    import mjftc.cli
+    import numpy
+    print(os.environ.get("OPENBLAS_NUM_THREADS"))
+""")
+
+
+def test_cli_sets_one_blas_thread_before_numpy():
+    """``import mjftc.cli`` (the console script's import) asks for one BLAS thread before
+    numpy is imported; a user's own setting wins."""
+    env = {k: v for k, v in os.environ.items() if k != "OPENBLAS_NUM_THREADS"}
+    probe = "import sys, mjftc; assert 'numpy' not in sys.modules; " + CLI_CHILD
+    r = subprocess.run([sys.executable, "-c", probe], capture_output=True, text=True,
+                       timeout=600, env=env)
+    assert r.returncode == 0 and r.stdout.strip() == "1", r.stderr
+    r = subprocess.run([sys.executable, "-c", CLI_CHILD], capture_output=True, text=True,
+                       timeout=600, env={**env, "OPENBLAS_NUM_THREADS": "3"})
+    assert r.returncode == 0 and r.stdout.strip() == "3", r.stderr
 
 
 def test_cli_words_library_parameters_as_flags():

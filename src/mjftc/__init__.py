@@ -8,22 +8,15 @@ LMI design, Monte Carlo). Quick start::
     res = mjftc.simulate(sc, seed=1)
     df = res.to_pandas()
     res.plot("figures")
+
+Importing mjftc changes nothing global. ``load_scenario`` and ``simulate`` (and the
+subpackages) are imported on first use, so that ``import mjftc.cli`` can set the BLAS thread
+count before anything imports numpy (see :mod:`mjftc.cli` and docs/DECISIONS.md).
 """
 
-import os as _os
-import sys as _sys
+import importlib as _importlib
 
-if "numpy" not in _sys.modules:
-    # One BLAS thread. mjftc's matrices are tiny (expm of 9 x 9, Kronecker operators of a few
-    # hundred), so BLAS threads only cost: after any call, OpenBLAS's idle thread spins on a
-    # core for a long time and takes it from the simulation kernel's threads (measured with
-    # perf: 42 % of all CPU samples in blas_thread_server during single runs, and the batch
-    # kernel's median 1.39 s -> 1.20 s for 2048 runs when it is off). Honoured only if numpy
-    # is not imported yet; an explicit setting by the user wins.
-    _os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
-
-from .api import load_scenario, simulate  # noqa: E402
-from .errors import (  # noqa: E402
+from .errors import (
                      DesignInfeasible,
                      GainsError,
                      MjftcError,
@@ -35,3 +28,25 @@ from .errors import (  # noqa: E402
 __version__ = "0.1.0"
 __all__ = ["load_scenario", "simulate", "MjftcError", "ScenarioError", "GainsError",
            "UsageError", "DesignInfeasible", "SimulationDiverged", "__version__"]
+
+_API = ("load_scenario", "simulate")
+
+
+def __getattr__(name: str):
+    """``mjftc.simulate`` and ``mjftc.load_scenario`` from :mod:`mjftc.api`, and a subpackage
+    (``mjftc.sim``) imported when first named, as an eager import of the api made them."""
+    if name in _API:
+        value = getattr(_importlib.import_module(".api", __name__), name)
+        globals()[name] = value
+        return value
+    if not name.startswith("_"):
+        try:
+            return _importlib.import_module(f".{name}", __name__)
+        except ModuleNotFoundError as exc:
+            if exc.name != f"{__name__}.{name}":
+                raise
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+
+
+def __dir__():
+    return sorted(set(globals()) | set(_API))

@@ -1,5 +1,20 @@
-"""The command line (``mjftc``): :mod:`.app` builds it from one module per command."""
+"""The command line (``mjftc``): :mod:`.app` builds it from one module per command.
 
-from .app import app, main
+Before anything imports numpy, the command line asks for one BLAS thread (an explicit
+setting by the user wins; honoured only if numpy is not imported yet). The library itself
+never does: threads are the CLI's to set. mjftc's matrices are tiny (expm of 9 x 9,
+Kronecker operators of a few hundred), so BLAS threads only cost: after any call, OpenBLAS's
+idle thread spins on a core for a long time and takes it from the simulation kernel's
+threads (measured with perf: 42 % of all CPU samples in blas_thread_server during single
+runs, and the batch kernel's median 1.39 s -> 1.20 s for 2048 runs when it is off).
+"""
+
+import os as _os
+import sys as _sys
+
+if "numpy" not in _sys.modules:
+    _os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
+
+from .app import app, main  # noqa: E402
 
 __all__ = ["app", "main"]
