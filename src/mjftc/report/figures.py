@@ -16,8 +16,10 @@ import numpy as np
 from matplotlib.figure import Figure
 
 from ..io import atomic_write_bytes
+from .labels import estimate_name, half_title, label
 
-__all__ = ["fig_modes", "fig_estimates", "fig_states", "plot_run", "plot_second_moment", "save"]
+__all__ = ["fig_modes", "fig_estimates", "fig_states", "plot_run", "plot_second_moment",
+           "second_moment_label", "save"]
 
 Series = list[tuple[str, object, int]]
 
@@ -52,16 +54,18 @@ def fig_modes(series: Series, title="Fig. 5: system mode r(t)"):
 def fig_estimates(series: Series, title="Fig. 6: faults/disturbance g and estimates ĝ"):
     """g (true) and ĝ of every series, one panel per channel."""
     res0 = series[0][1]
+    sysm = res0.problem.system
     r = res0.g.shape[2]
     fig = Figure(figsize=(7, 2.3 * r), layout="constrained")
     axes = fig.subplots(r, 1, sharex=True, squeeze=False)
     for c in range(r):
         ax = axes[c, 0]
-        ax.plot(res0.t, res0.g[series[0][2], :, c], "k-", lw=2.0, label=f"g{c + 1} (true)")
-        for j, (label, res, q) in enumerate(series):
+        name = sysm.fault_names[c]
+        ax.plot(res0.t, res0.g[series[0][2], :, c], "k-", lw=2.0, label=f"{name} (true)")
+        for j, (lab, res, q) in enumerate(series):
             ax.plot(res.t, res.ghat[q, :, c], "--", color=f"C{j}", lw=1.3,
-                    label=f"ĝ{c + 1}, {label}")
-        ax.set_ylabel(f"g{c + 1} [N m]")
+                    label=f"{estimate_name(name)}, {lab}")
+        ax.set_ylabel(label(name, sysm.fault_units[c]))
         ax.grid(alpha=0.3)
         ax.legend(loc="best", fontsize=8)
     axes[-1, 0].set_xlabel("time t [s]")
@@ -79,10 +83,9 @@ def fig_states(series: Series, which: str, title: str):
     axes = fig.subplots(k, 1, sharex=True, squeeze=False)
     for a, i in enumerate(idx):
         ax = axes[a, 0]
-        for j, (label, res, q) in enumerate(series):
-            ax.plot(res.t, res.x[q, :, i], color=f"C{j}", lw=1.4, label=label)
-        unit = sysm.state_units[i] or "-"
-        ax.set_ylabel(f"{sysm.state_names[i]} [{unit}]")
+        for j, (lab, res, q) in enumerate(series):
+            ax.plot(res.t, res.x[q, :, i], color=f"C{j}", lw=1.4, label=lab)
+        ax.set_ylabel(label(sysm.state_names[i], sysm.state_units[i]))
         ax.axhline(0.0, color="0.5", lw=0.6)
         ax.grid(alpha=0.3)
         ax.legend(loc="best", fontsize=8)
@@ -92,17 +95,30 @@ def fig_states(series: Series, which: str, title: str):
 
 
 def plot_run(res, outdir, run: int = 0, label: str | None = None) -> list[Path]:
-    """The figures of one run: Figs. 5-8 of the paper."""
+    """The figures of one run: Figs. 5-8 of the paper (for another plant than the
+    quadrotor, Figs. 7-8 keep the layout under a neutral title naming the states)."""
     outdir = Path(outdir)
     sc = res.problem.scenario
     label = label or f"{sc.observer.law.upper()} + {sc.controller.law.upper()}"
     s = [(label, res, run)]
+    t7 = half_title(res, "x1", "Fig. 7: attitude angles", "Fig. 7")
+    t8 = half_title(res, "x2", "Fig. 8: angular rates", "Fig. 8")
     return [
         save(fig_modes(s), outdir / "fig5_modes.png"),
         save(fig_estimates(s), outdir / "fig6_fault_estimates.png"),
-        save(fig_states(s, "x1", "Fig. 7: attitude angles"), outdir / "fig7_attitude.png"),
-        save(fig_states(s, "x2", "Fig. 8: angular rates"), outdir / "fig8_rates.png"),
+        save(fig_states(s, "x1", t7), outdir / "fig7_attitude.png"),
+        save(fig_states(s, "x2", t8), outdir / "fig8_rates.png"),
     ]
+
+
+def second_moment_label(system) -> str:
+    """The y label of :func:`plot_second_moment`: the squares of the system's distinct state
+    and fault units (quadrotor: ``second moment (rad^2, (rad/s)^2, (N m)^2)``)."""
+    units = [u for u in dict.fromkeys(system.state_units + system.fault_units) if u]
+    if not units:
+        return "second moment [-]"
+    sq = [f"{u}^2" if u.isalnum() else f"({u})^2" for u in units]
+    return f"second moment ({', '.join(sq)})"
 
 
 def plot_second_moment(sc, system, gains, out_dir: Path) -> Path:
@@ -132,7 +148,7 @@ def plot_second_moment(sc, system, gains, out_dir: Path) -> Path:
     ax.semilogy(t, tot, "k--", label="E||eps||^2 (total)")
     ax.set_ylim(bottom=floor)
     ax.set_xlabel("time t (s)")
-    ax.set_ylabel("second moment (rad^2, (rad/s)^2, (N m)^2)")
+    ax.set_ylabel(second_moment_label(system))
     ax.set_title(f"Exact mean-square error, scenario {sc.name} (Theorem 1 / Definition 1)")
     ax.legend()
     ax.grid(True, which="both", alpha=0.3)
