@@ -122,9 +122,11 @@ def _rule_text(variants: Sequence) -> str:
 
     _, pb = prepare(sc)
     r = tune_baselines(sc.controller, pb.x0, pb.xd, sc.simulation.settle_band)
+    # the unit of z1 = x1 - x_d: the tracked states' (quadrotor: rad)
+    xu = " | ".join(dict.fromkeys(u or "-" for u in pb.system.state_units[:pb.second_order.k]))
     return ("Baseline tuning (equal secant bandwidth, `mjftc.analysis.tuning.tune_baselines`): "
             f"the NFTSM's nominal sliding phase takes T_s = {r['T_s']:.4g} s to bring |z1| from "
-            f"A = {r['A']:.4g} rad to the band b = {r['b']:.4g} rad, an average rate "
+            f"A = {r['A']:.4g} {xu} to the band b = {r['b']:.4g} {xu}, an average rate "
             f"c_eq = ln(A/b)/T_s = {r['c_eq']:.4g} 1/s. SMC: c = c_eq; NTSM: k2 per axis "
             "with the same nominal sliding time ("
             + ", ".join(f"{x:.4g}" for x in r["ntsm"]["k2"]) + ");"

@@ -39,7 +39,7 @@ def simulate(
     m = write_run(res, out)
     if res.diverged[0]:
         fail(SimulationDiverged(res.divergence_message(0) + f"; partial results in {out}"))
-    _summary(m, out)
+    _summary(m, out, res.problem.system)
 
 
 def _law(v, kind):
@@ -55,12 +55,16 @@ def _law(v, kind):
     return v
 
 
-def _summary(m: dict, out: Path):
+def _summary(m: dict, out: Path, system):
+    from ..report.labels import common_unit
+
     st = ", ".join(f"{k} {v['settling_time']:.3g} s" if v["settling_time"] is not None
                    else f"{k} never" for k, v in m["states"].items())
     fe = m["fault_estimation_error"]
+    gu = common_unit(system.fault_units)
     typer.echo(f"wrote {out}: settling ({m['settle_band']:g} band): {st}; "
-               f"RMS |g - ghat| last 70%: {fe['rms_last70']:.3g}; "
+               f"RMS |g - ghat| last 70%: {fe['rms_last70']:.3g}"
+               f"{'' if gu == '-' else ' ' + gu}; "
                f"mode switches: {m['modes']['switches']}")
 
 

@@ -53,14 +53,33 @@ def _preload_plotting() -> None:
         pass
 
 
+def _campaign_system(out: Path):
+    """(scenario, system) of the campaign in ``out`` (from its store), for names and units;
+    None if the store does not say."""
+    import tomllib
+    import zarr
+
+    from ..scenario.assemble import build_system
+    from ..scenario.schema import scenario_from_dict
+
+    try:
+        grp = zarr.open_group(str(out / st.STORE_NAME), mode="r", zarr_format=3)
+        sc = scenario_from_dict(tomllib.loads(grp.attrs["scenario_toml"]), "campaign scenario")
+        return sc, build_system(sc)
+    except Exception:  # figures with generic labels rather than none
+        return None
+
+
 def write_figures(out: Path, summary: dict) -> list[Path]:
-    """Percentile bands, the histogram of int ||e||^2 dt, mode occupancy (PNG)."""
+    """Percentile bands, the histogram of int ||e||^2 dt, mode occupancy (PNG); axes named
+    and in the units of the campaign's system (the scenario recorded in its store)."""
     out = Path(out)
     fig_dir = out / "figures"
     fig_dir.mkdir(exist_ok=True)
     t = np.asarray(summary["e2_t"]["t"])
     n = summary["runs_completed"]
-    figs = [(_attitude_bands(t, summary["bands"], n), "attitude_bands.png"),
+    plant = _campaign_system(out)
+    figs = [(_attitude_bands(t, summary["bands"], n, plant), "attitude_bands.png"),
             (_error_bands(t, summary, n), "error_bands.png"),
             (_ise_histogram(out, summary), "ise_histogram.png"),
             (_mode_occupancy(t, summary["occupancy"], n), "mode_occupancy.png")]
@@ -77,10 +96,17 @@ def _save(fig, path: Path) -> Path:
     return path
 
 
-def _attitude_bands(t: np.ndarray, B: dict, n: int):
+def _attitude_bands(t: np.ndarray, B: dict, n: int, plant=None):
     from matplotlib.figure import Figure
 
+    from .labels import is_paper_plant, label
+
     axes = [k[len("attitude."):] for k in B if k.startswith("attitude.")]
+    paper, units = True, {}
+    if plant is not None:
+        sc, sysm = plant
+        paper = is_paper_plant(sc)
+        units = dict(zip(sysm.state_names, sysm.state_units, strict=True))
     # fixed margins rather than layout="constrained": its layout passes were 40 % of the
     # figures' time (cProfile), 0.45 s of a campaign (measured)
     hgt = 2.2 * len(axes) + 0.8
@@ -92,11 +118,12 @@ def _attitude_bands(t: np.ndarray, B: dict, n: int):
         b = np.asarray(B[f"attitude.{a}"], float)
         ax.fill_between(t, b[:, 0], b[:, 2], alpha=0.3, label="5-95 %")
         ax.plot(t, b[:, 1], lw=1.2, label="median")
-        ax.set_ylabel(f"{a} [rad]")
+        ax.set_ylabel(label(a, units.get(a, "rad")))
         ax.grid(alpha=0.3)
         ax.legend(loc="best", fontsize=8)
     axs[-1, 0].set_xlabel("time [s]")
-    fig.suptitle(f"Attitude over {n} runs: 5-50-95 % percentile bands")
+    what = "Attitude" if paper else f"x1 states ({', '.join(axes)})"
+    fig.suptitle(f"{what} over {n} runs: 5-50-95 % percentile bands")
     return fig
 
 

@@ -12,6 +12,7 @@ from ..analysis.comparison import Variant
 from ..analysis.tuning import _rule_text
 from ..io import atomic_write_text
 from .figures import fig_estimates, fig_modes, fig_states, save
+from .labels import common_unit, half_title, per_s, squared, times_s
 from .run_files import write_run_files
 
 __all__ = ["comparison_csv", "comparison_md", "summary_md", "comparison_figures",
@@ -28,6 +29,24 @@ def _fmt(v, spec=".4g"):
     return str(v)
 
 
+def _fault_name(v0, c: int) -> str:
+    """Fault channel ``c`` (1-based) by the system's name (``g1``.. when unnamed)."""
+    res = getattr(v0, "result", None)
+    names = res.problem.system.fault_names if res is not None else ()
+    return names[c - 1] if 0 < c <= len(names) else f"g{c}"
+
+
+def _units(v0) -> dict[str, str]:
+    """Units of the table's quantities from the system: ``g`` the fault channels', ``x1``
+    the tracked (first-half) states', ``u`` the inputs'."""
+    res = getattr(v0, "result", None)
+    if res is None:  # pragma: no cover - a Variant always carries its result
+        return {"g": "-", "x1": "-", "u": "-"}
+    sysm, k = res.problem.system, res.problem.second_order.k
+    return {"g": common_unit(sysm.fault_units), "x1": common_unit(sysm.state_units[:k]),
+            "u": common_unit(sysm.input_units)}
+
+
 def _rows(variants: Sequence[Variant]) -> tuple[list[str], list[list]]:
     v0 = variants[0]
     onsets = v0.metrics["onsets"]
@@ -35,7 +54,8 @@ def _rows(variants: Sequence[Variant]) -> tuple[list[str], list[list]]:
     cols = ["variant", "observer", "controller", "tuning", "diverged"]
     for t0 in onsets:
         cols.append(f"resp_{t0:g}s")
-        cols += [f"resp_{t0:g}s_g{c}" for c in v0.metrics["response"][t0]["per_channel"]]
+        cols += [f"resp_{t0:g}s_{_fault_name(v0, c)}"
+                 for c in v0.metrics["response"][t0]["per_channel"]]
     cols += ["switch_est_peak", "ss_est_rms", "ss_est_rel"]
     cols += [f"settle_{n}" for n in names] + ["settle_max"] + [f"overshoot_{n}" for n in names]
     cols += ["z1_late_max", "iae", "ise", "energy", "u_peak", "chattering", "chattering_net"]
@@ -75,6 +95,8 @@ def comparison_md(variants: Sequence[Variant], title: str = "Comparison") -> str
     cols, rows = _rows(variants)
     v0 = variants[0]
     sc = v0.scenario
+    un = _units(v0)
+    gu, xu, uu = un["g"], un["x1"], un["u"]
     lines = [f"# {title}", "",
              f"Scenario `{sc.name}`, seed {v0.metrics['seed']}, "
              f"horizon {v0.metrics['horizon']:g} s;"
@@ -83,14 +105,16 @@ def comparison_md(variants: Sequence[Variant], title: str = "Comparison") -> str
              "Columns: `resp_<t>s` estimation response time after the fault onset at t (worst "
              "channel; 10 % of the segment's amplitude, staying until the next onset or mode "
              "switch) "
-             "[s]; `switch_est_peak` max |g_c - ghat_c| within 0.1 s after a mode switch [N m]; "
-             "`ss_est_rms` RMS ||g - ghat|| over the last 70 % [N m] (`_rel`: / RMS ||g||); "
-             f"`settle_*` settling time into ±{v0.metrics['settle_band']:g} rad [s] (empty: "
+             f"[s]; `switch_est_peak` max |g_c - ghat_c| within 0.1 s after a mode switch [{gu}]; "
+             f"`ss_est_rms` RMS ||g - ghat|| over the last 70 % [{gu}] (`_rel`: / RMS ||g||); "
+             f"`settle_*` settling time into ±{v0.metrics['settle_band']:g} {xu} [s] (empty: "
              "never); `overshoot_*` fraction of the initial error; `z1_late_max` max |z1_a| "
-             "over axes and the last 70 % [rad]; `iae` [rad s], `ise` [rad² s]; "
+             f"over axes and the last 70 % [{xu}]; `iae` [{times_s(xu)}], "
+             f"`ise` [{times_s(squared(xu))}]; "
              "`energy` ∫||u||² dt "
-             "[N² m² s]; `u_peak` [N m]; `chattering` TV(u)/s, `chattering_net` TV(u + f)/s "
-             "[N m/s]. Definitions: `mjftc.analysis.comparison` docstring.", ""]
+             f"[{times_s(squared(uu))}]; `u_peak` [{uu}]; `chattering` TV(u)/s, "
+             f"`chattering_net` TV(u + f)/s "
+             f"[{per_s(uu)}]. Definitions: `mjftc.analysis.comparison` docstring.", ""]
     lines.append("| " + " | ".join(cols) + " |")
     lines.append("|" + "---|" * len(cols))
     for row in rows:
@@ -130,10 +154,12 @@ def comparison_figures(variants: Sequence[Variant], outdir: Path) -> list[Path]:
              outdir / "modes.png"),
         save(fig_estimates(ests, title=f"Fault/disturbance estimates by observer ({ctl0})"),
              outdir / "estimates.png"),
-        save(fig_states(sts, "x1", f"Attitude by controller ({obs0} observer)"),
-             outdir / "attitude.png"),
-        save(fig_states(sts, "x2", f"Angular rates by controller ({obs0} observer)"),
-             outdir / "rates.png"),
+        save(fig_states(sts, "x1", half_title(
+            v0.result, "x1", f"Attitude by controller ({obs0} observer)",
+            suffix=f" by controller ({obs0} observer)")), outdir / "attitude.png"),
+        save(fig_states(sts, "x2", half_title(
+            v0.result, "x2", f"Angular rates by controller ({obs0} observer)",
+            suffix=f" by controller ({obs0} observer)")), outdir / "rates.png"),
     ]
 
 
