@@ -69,8 +69,7 @@ import numpy as np
 from ..errors import DesignInfeasible, UsageError
 from ..estimation.gains import ObserverGains
 
-__all__ = ["Nonlinearity", "SOLVERS", "check_preconditions", "design_lmi", "design_cached",
-           "theorem1_phi"]
+__all__ = ["Nonlinearity", "SOLVERS", "check_preconditions", "design_lmi", "theorem1_phi"]
 
 #: accepted solver names -> (cvxpy name, how to install)
 SOLVERS = {
@@ -100,10 +99,10 @@ def _solver_name(solver: str) -> str:
 
     key = str(solver).lower()
     if key not in SOLVERS:
-        raise UsageError(f"--solver {solver!r}: unknown; choose one of {', '.join(SOLVERS)}")
+        raise UsageError(f"solver={solver!r}: unknown; choose one of {', '.join(SOLVERS)}")
     name, how = SOLVERS[key]
     if name not in cp.installed_solvers():
-        raise UsageError(f"--solver {key}: not installed; install it with '{how}'")
+        raise UsageError(f"solver={key}: not installed; install it with '{how}'")
     return name
 
 
@@ -248,9 +247,9 @@ def design_lmi(system, *, zeta: float, Lambda_scale: float = 1.0, solver: str = 
         if not np.isfinite(v):
             raise UsageError(f"{name} = {v!r}: must be finite")
     if margin < 0:
-        raise UsageError(f"--margin {margin!r}: must be >= 0")
+        raise UsageError(f"margin={margin!r}: must be >= 0")
     if decay < 0:
-        raise UsageError(f"--decay {decay!r}: must be >= 0 (1/s)")
+        raise UsageError(f"decay={decay!r}: must be >= 0 (1/s)")
     if Lambda_scale <= 0 or rho <= 0:
         raise UsageError("Lambda_scale and rho must be > 0")
     if zeta <= 0:
@@ -310,7 +309,7 @@ def design_lmi(system, *, zeta: float, Lambda_scale: float = 1.0, solver: str = 
         if st != "optimal":
             raise DesignInfeasible(
                 f"Theorem 1 LMIs (eq. (42)) with margin {margin:g} and decay {decay:g} 1/s: "
-                f"solver {used} returned status {st!r}; try a smaller --decay or --margin, "
+                f"solver {used} returned status {st!r}; try a smaller `decay` or `margin`, "
                 "or observer.design = \"poles\"")
         a_used, status = float(decay), st
         sol = _snapshot(Q, Y, T, O, k, mm, Phis)
@@ -361,7 +360,7 @@ def design_lmi(system, *, zeta: float, Lambda_scale: float = 1.0, solver: str = 
     if not cert.certified:
         raise DesignInfeasible("Theorem 1 LMIs: the solver returned 'optimal' but the independent "
                                "certificate fails: " + "; ".join(cert.failures)
-                               + "; try a larger --margin or another --solver")
+                               + "; try a larger `margin` or another `solver`")
     return gains
 
 
@@ -396,24 +395,3 @@ def _snapshot(Q, Y, T, O, k, mm, Phis):
             [np.array(t.value) for t in T], [np.array(o.value) for o in O],
             None if k is None else np.array(k.value), None if mm is None else np.array(mm.value),
             [float(np.max(np.linalg.eigvalsh(p.value))) for p in Phis])
-
-
-def design_cached(scenario, system) -> ObserverGains:
-    """:func:`design_lmi` with the scenario's observer settings, cached on disk.
-
-    The key hashes the scenario's plant, markov and observer sections (and Ts); a cached
-    file is loaded and re-certified before use, and redesigned if it fails.
-    """
-    from .cache import cache_get, cache_put, design_key
-    from .certify import certify
-
-    ob = scenario.observer
-    Ts = 1.0 / scenario.simulation.control_rate
-    key = design_key(scenario, "lmi", {"v": CACHE_VERSION})
-    g = cache_get(key, system)
-    if g is not None and certify(system, g, Ts=Ts).certified:
-        return g
-    g = design_lmi(system, zeta=ob.zeta, Lambda_scale=ob.lmi_lambda, margin=ob.lmi_margin,
-                   decay=ob.lmi_decay, max_decay=ob.lmi_max_decay and not ob.lmi_decay, Ts=Ts)
-    cache_put(key, g)
-    return g
