@@ -68,21 +68,29 @@ class Structure:
     def kind(self, mat: str) -> tuple:
         return self.kinds[sec.MATS.index(mat)]
 
-    @functools.cached_property
+    @property
     def source(self) -> str:
-        return kernel_source(self)
+        return _source_and_key(self)[0]
 
-    @functools.cached_property
+    @property
     def key(self) -> str:
         """Hash of the generated source, the helper kernels and numba's version: a change to
         any of them names new kernel files, so a stale compiled kernel is never loaded."""
-        import numba
+        return _source_and_key(self)[1]
 
-        h = hashlib.blake2b(digest_size=10)
-        h.update(self.source.encode())
-        h.update((Path(__file__).parent / "lanes.py").read_bytes())
-        h.update(numba.__version__.encode())
-        return h.hexdigest()
+
+@functools.lru_cache(maxsize=64)
+def _source_and_key(st: Structure) -> tuple[str, str]:
+    """Generated once per structure and process (a few ms; an equal structure built again by
+    the next simulation of the same problem finds it here)."""
+    import numba
+
+    src = kernel_source(st)
+    h = hashlib.blake2b(digest_size=10)
+    h.update(src.encode())
+    h.update((Path(__file__).parent / "lanes.py").read_bytes())
+    h.update(numba.__version__.encode())
+    return src, h.hexdigest()
 
 
 def kernel_source(st: Structure) -> str:
