@@ -95,11 +95,11 @@ def test_design_bad_input(tmp_path, extra):
 
 def test_design_words_library_parameters_as_flags(tmp_path):
     """design_lmi names its parameter (solver=...); the command says its flag."""
-    from mjftc.design.lmi import _solver_name
+    from mjftc.design.solvers import solver_name
     from mjftc.errors import UsageError
 
     with pytest.raises(UsageError, match=r"^solver='gurobi': unknown"):
-        _solver_name("gurobi")
+        solver_name("gurobi")
     r = run("design", "paper", "--out", str(tmp_path / "g.json"), "--solver", "gurobi")
     one_line_error(r, 2)
     assert r.stderr.startswith("error: --solver 'gurobi': unknown; choose one of clarabel")

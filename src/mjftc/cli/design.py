@@ -39,11 +39,12 @@ def design_command(
                                             help="bisect for the largest alpha")] = False,
 ):
     """Design observer gains from Theorem 1 (eq. (42)) and write them with their certificate."""
-    from ..design.lmi import _solver_name, design_lmi
+    from ..design.lmi import design_lmi
+    from ..design.solvers import solver_name
     from ..report.gains_file import save_gains
 
     with flag_terms("solver"):
-        _solver_name(solver)
+        solver_name(solver)
     if margin is not None and not (np.isfinite(margin) and margin >= 0):
         raise UsageError(f"--margin {margin!r}: must be a finite number >= 0")
     if decay is not None and not (np.isfinite(decay) and decay >= 0):

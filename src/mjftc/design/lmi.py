@@ -61,23 +61,17 @@ The decay option adds 2 alpha Q_i to Phi_11 (LV <= -2 alpha e^T Q e).
 from __future__ import annotations
 
 import time
-import warnings
 from dataclasses import dataclass
 
 import numpy as np
 
 from ..errors import DesignInfeasible, UsageError
 from ..estimation.gains import ObserverGains
+from .solvers import SOLVERS, installed, largest_decay, snapshot, solve, solver_name
 
 __all__ = ["Nonlinearity", "SOLVERS", "check_preconditions", "design_lmi", "theorem1_phi"]
 
-#: accepted solver names -> (cvxpy name, how to install)
-SOLVERS = {
-    "clarabel": ("CLARABEL", "pip install clarabel"),
-    "scs": ("SCS", "pip install scs"),
-    "cvxopt": ("CVXOPT", "pip install cvxopt"),
-    "mosek": ("MOSEK", "pip install mosek (and a MOSEK licence)"),
-}
+
 CACHE_VERSION = "lmi-1"
 
 
@@ -92,18 +86,6 @@ class Nonlinearity:
     M_f: np.ndarray
     a_f: float
     b_f: float = 0.0
-
-
-def _solver_name(solver: str) -> str:
-    import cvxpy as cp
-
-    key = str(solver).lower()
-    if key not in SOLVERS:
-        raise UsageError(f"solver={solver!r}: unknown; choose one of {', '.join(SOLVERS)}")
-    name, how = SOLVERS[key]
-    if name not in cp.installed_solvers():
-        raise UsageError(f"solver={key}: not installed; install it with '{how}'")
-    return name
 
 
 def check_preconditions(system) -> None:
@@ -186,19 +168,6 @@ def _build(system, zeta, margin, rho, nonlinearity):
     return prob, alpha, Q, Y, T, O, k, mm, Phis, s
 
 
-def _solve(prob, solver_name):
-    import cvxpy as cp
-
-    t0 = time.perf_counter()
-    try:
-        with warnings.catch_warnings():
-            warnings.simplefilter("ignore", UserWarning)
-            prob.solve(solver=solver_name)
-    except cp.error.SolverError as exc:
-        return "solver_error: " + str(exc).splitlines()[0], time.perf_counter() - t0
-    return prob.status, time.perf_counter() - t0
-
-
 def design_lmi(system, *, zeta: float, Lambda_scale: float = 1.0, solver: str = "clarabel",
                margin: float = 1e-3, decay: float = 0.0, max_decay: bool = False,
                rho: float = 1.0, nonlinearity: Nonlinearity | None = None,
@@ -242,67 +211,33 @@ def design_lmi(system, *, zeta: float, Lambda_scale: float = 1.0, solver: str = 
     """
     from .certify import certify
 
-    for name, v in (("margin", margin), ("decay", decay), ("Lambda_scale", Lambda_scale),
-                    ("zeta", zeta), ("rho", rho)):
-        if not np.isfinite(v):
-            raise UsageError(f"{name} = {v!r}: must be finite")
-    if margin < 0:
-        raise UsageError(f"margin={margin!r}: must be >= 0")
-    if decay < 0:
-        raise UsageError(f"decay={decay!r}: must be >= 0 (1/s)")
-    if Lambda_scale <= 0 or rho <= 0:
-        raise UsageError("Lambda_scale and rho must be > 0")
-    if zeta <= 0:
-        raise DesignInfeasible(f"observer.zeta = {zeta!r}: Theorem 1 needs zeta > 0 (without "
-                               "the FAFE term the e_g block of (42) is only semidefinite); "
-                               "use zeta > 0 or observer.design = \"poles\"")
-    solver_name = _solver_name(solver)
+    _check_args(margin=margin, decay=decay, Lambda_scale=Lambda_scale, zeta=zeta, rho=rho)
+    cvx_name = solver_name(solver)
     check_preconditions(system)
     t_all = time.perf_counter()
     prob, alpha, Q, Y, T, O, k, mm, Phis, fscale = _build(
         system, float(zeta), float(margin), float(rho), nonlinearity)
-    used = solver_name
+    used = cvx_name
 
     def attempt(a, fallback=True):
         nonlocal used
         alpha.value = float(a)
-        st, dt = _solve(prob, solver_name)
-        used = solver_name
-        if fallback and st != "optimal" and solver_name == "CLARABEL" and "SCS" in _installed():
-            st2, dt2 = _solve(prob, "SCS")
+        st, dt = solve(prob, cvx_name)
+        used = cvx_name
+        if fallback and st != "optimal" and cvx_name == "CLARABEL" and "SCS" in installed():
+            st2, dt2 = solve(prob, "SCS")
             if st2 == "optimal":
                 used = "SCS"
                 return st2, dt + dt2
         return st, dt
 
+    def take():
+        return snapshot(Q, Y, T, O, k, mm, Phis)
+
     solve_time = 0.0
     if max_decay:
-        lo, hi = 0.0, 1.0
-        st, dt = attempt(0.0)
-        solve_time += dt
-        if st != "optimal":
-            raise DesignInfeasible(f"Theorem 1 LMIs: solver {used} status {st!r} even at "
-                                   "alpha = 0; the conditions of (42) have no solution")
-        best = _snapshot(Q, Y, T, O, k, mm, Phis)
-        while hi < 1e4:
-            st, dt = attempt(hi, fallback=False)
-            solve_time += dt
-            if st != "optimal":
-                break
-            lo, best = hi, _snapshot(Q, Y, T, O, k, mm, Phis)
-            hi *= 2
-        for _ in range(14):
-            if hi - lo < 1e-2 * max(lo, 1e-3):
-                break
-            mid = 0.5 * (lo + hi)
-            st, dt = attempt(mid, fallback=False)
-            solve_time += dt
-            if st == "optimal":
-                lo, best = mid, _snapshot(Q, Y, T, O, k, mm, Phis)
-            else:
-                hi = mid
-        a_used, status = lo, "optimal"
-        sol = best
+        a_used, sol, solve_time = largest_decay(attempt, take, lambda: used)
+        status = "optimal"
     else:
         st, dt = attempt(decay)
         solve_time += dt
@@ -312,25 +247,10 @@ def design_lmi(system, *, zeta: float, Lambda_scale: float = 1.0, solver: str = 
                 f"solver {used} returned status {st!r}; try a smaller `decay` or `margin`, "
                 "or observer.design = \"poles\"")
         a_used, status = float(decay), st
-        sol = _snapshot(Q, Y, T, O, k, mm, Phis)
+        sol = take()
     Qv, Yv, Tv, Ov, kv, mv, phimax = sol
-    Qv, Yv, Tv, Ov = (np.stack(v) for v in (Qv, Yv, Tv, Ov))
-    Tv, Ov = Tv / fscale, Ov / fscale**2
-    Qv = (Qv + np.swapaxes(Qv, 1, 2)) / 2
-    Ov = (Ov + np.swapaxes(Ov, 1, 2)) / 2
-    N = system.n_modes
-    L = np.stack([np.linalg.solve(Qv[i], Yv[i]) for i in range(N)])
-    # clean the solver's equality residual: least-squares T_i = F_i^T Q_i C_i^+ if better
-    for i in range(N):
-        Tls = system.F[i].T @ Qv[i] @ np.linalg.pinv(system.C[i])
-        lhs = system.F[i].T @ Qv[i]
-        if np.linalg.norm(lhs - Tls @ system.C[i]) < np.linalg.norm(lhs - Tv[i] @ system.C[i]):
-            Tv[i] = Tls
-    # Lambda rule (documented in the module docstring): normalise by the fault-channel
-    # curvature so that the fastest eigenvalue of -zeta Lambda F^T Q F is -Lambda_scale / zeta
-    fqf = max(float(np.max(np.linalg.eigvalsh(system.F[i].T @ Qv[i] @ system.F[i])))
-              for i in range(N))
-    lam = float(Lambda_scale) / (float(zeta) ** 2 * fqf)
+    Qv, L, Tv, Ov = _gains_of(system, Qv, Yv, Tv, Ov, fscale)
+    lam = _lambda_rule(system, Qv, zeta, Lambda_scale)
     Lam = lam * np.eye(system.r)
     design = {"method": "lmi", "theorem": "Theorem 1, eq. (42), reading of mjftc.design.lmi",
               "solver": used.lower(), "status": status, "solve_time_s": solve_time,
@@ -364,6 +284,48 @@ def design_lmi(system, *, zeta: float, Lambda_scale: float = 1.0, solver: str = 
     return gains
 
 
+def _check_args(*, margin, decay, Lambda_scale, zeta, rho) -> None:
+    for name, v in (("margin", margin), ("decay", decay), ("Lambda_scale", Lambda_scale),
+                    ("zeta", zeta), ("rho", rho)):
+        if not np.isfinite(v):
+            raise UsageError(f"{name} = {v!r}: must be finite")
+    if margin < 0:
+        raise UsageError(f"margin={margin!r}: must be >= 0")
+    if decay < 0:
+        raise UsageError(f"decay={decay!r}: must be >= 0 (1/s)")
+    if Lambda_scale <= 0 or rho <= 0:
+        raise UsageError("Lambda_scale and rho must be > 0")
+    if zeta <= 0:
+        raise DesignInfeasible(f"observer.zeta = {zeta!r}: Theorem 1 needs zeta > 0 (without "
+                               "the FAFE term the e_g block of (42) is only semidefinite); "
+                               "use zeta > 0 or observer.design = \"poles\"")
+
+
+def _gains_of(system, Qv, Yv, Tv, Ov, fscale):
+    """Q_i, L_i = Q_i^-1 Y_i, T_i, O_i of a solution (unscaled, symmetrised)."""
+    Qv, Yv, Tv, Ov = (np.stack(v) for v in (Qv, Yv, Tv, Ov))
+    Tv, Ov = Tv / fscale, Ov / fscale**2
+    Qv = (Qv + np.swapaxes(Qv, 1, 2)) / 2
+    Ov = (Ov + np.swapaxes(Ov, 1, 2)) / 2
+    N = system.n_modes
+    L = np.stack([np.linalg.solve(Qv[i], Yv[i]) for i in range(N)])
+    # clean the solver's equality residual: least-squares T_i = F_i^T Q_i C_i^+ if better
+    for i in range(N):
+        Tls = system.F[i].T @ Qv[i] @ np.linalg.pinv(system.C[i])
+        lhs = system.F[i].T @ Qv[i]
+        if np.linalg.norm(lhs - Tls @ system.C[i]) < np.linalg.norm(lhs - Tv[i] @ system.C[i]):
+            Tv[i] = Tls
+    return Qv, L, Tv, Ov
+
+
+def _lambda_rule(system, Qv, zeta, Lambda_scale) -> float:
+    """The Lambda rule (module docstring): normalise by the fault-channel curvature so that
+    the fastest eigenvalue of -zeta Lambda F^T Q F is -Lambda_scale / zeta."""
+    fqf = max(float(np.max(np.linalg.eigvalsh(system.F[i].T @ Qv[i] @ system.F[i])))
+              for i in range(system.n_modes))
+    return float(Lambda_scale) / (float(zeta) ** 2 * fqf)
+
+
 def theorem1_phi(system, Q, L, T, O, *, zeta: float, rho: float = 1.0,
                  alpha: float = 0.0) -> np.ndarray:
     """Phi_i of eq. (42) in this module's reading, e_f block omitted, evaluated in numpy.
@@ -382,16 +344,3 @@ def theorem1_phi(system, Q, L, T, O, *, zeta: float, rho: float = 1.0,
         P22 = -(FQF + FQF.T) + O[i] / (zeta * rho)
         out.append(np.block([[P11, P12], [P12.T, P22]]))
     return np.stack(out)
-
-
-def _installed():
-    import cvxpy as cp
-
-    return cp.installed_solvers()
-
-
-def _snapshot(Q, Y, T, O, k, mm, Phis):
-    return ([np.array(q.value) for q in Q], [np.array(y.value) for y in Y],
-            [np.array(t.value) for t in T], [np.array(o.value) for o in O],
-            None if k is None else np.array(k.value), None if mm is None else np.array(mm.value),
-            [float(np.max(np.linalg.eigvalsh(p.value))) for p in Phis])
