@@ -15,16 +15,17 @@ from mjftc.sim.reference import reference_run
 
 
 def randomised_matrices(seed=7):
-    """A 3-mode matrices scenario with random per-mode dynamics, the NFTSM with chi > 0, a
+    """The 2-mode matrices scenario of conftest with its mode-dependent entries scaled at
+    random (the same zero pattern, so the same compiled kernel), the NFTSM with chi > 0, a
     fault with a break between samples, a per-run random amplitude, a random initial mode."""
     rng = np.random.default_rng(seed)
-    A = [[[0, 0, 1, 0], [0, 0, 0, 1], list(rng.normal(size=4)), list(rng.normal(size=4))]
-         for _ in range(3)]
-    B = [[[0, 0], [0, 0], [1 + rng.random(), 0.3 * rng.random()],
-          [0.2 * rng.random(), 1 + rng.random()]] for _ in range(3)]
+    base = matrices_scenario()
+    A, B = np.array(base.plant.A, float), np.array(base.plant.B, float)
+    A[:, 2:] *= 1 + 0.5 * rng.random(A[:, 2:].shape)
+    B[:, 2:] *= 1 + 0.5 * rng.random(B[:, 2:].shape)
     return matrices_scenario(
-        plant={"A": A, "B": B},
-        markov={"generator": [[-3, 2, 1], [1, -2, 1], [2, 2, -4]], "initial_mode": 2},
+        plant={"A": A.tolist(), "B": B.tolist()},
+        markov={"generator": [[-2.5, 2.5], [1.5, -1.5]], "initial_mode": 2},
         controller={"law": "nftsm", "k2": 10.0, "chi": 0.3},
         parameters={"amp": 0.5},
         signals={"d": [{"until": 0.3037, "expr": "0"}, {"expr": "amp*sin(3*t)"}]},

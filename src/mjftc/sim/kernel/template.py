@@ -107,7 +107,7 @@ def _block(
     ptr = np.empty(L, np.int64)
     pend = np.empty(L, np.int64)  # end of the lane's path in path_t
     alive = np.ones(L, np.bool_)
-    ibk = np.zeros(L, np.int64)  # the lane's next signal break: brk[ibk[q]] (inf: none)
+    ib = 0  # brk[ib]: the block's next signal break after t (inf: none)
     okv = np.empty(L, np.bool_)
     sg = np.empty((1, max(nsig_g, 1)))
     sf = np.empty((1, max(nsig_f, 1)))
@@ -208,6 +208,11 @@ def _block(
         #@OBSERVER
         # ---- 4. plant over [t, t + Ts], split at switches
         tend = (k + 1) * Ts
+        # every lane starts the interval at t: the next break is one number for the block;
+        # only an interval with a break strictly inside splits there (rare)
+        while brk[ib] <= t:
+            ib += 1
+        inner = brk[ib] < tend
         for q in range(nl):
             tc[q] = t
         while True:
@@ -228,11 +233,20 @@ def _block(
                         lmode[q] = mode[q]
             nbusy = 0
             nreg = 0
+            # a segment ends at the lane's next switch, the step's end, or (inner) the next
+            # break of a signal after the lane's time (no RK4 stage straddles a jump); two
+            # loops, so the usual one stays a vector loop
+            if inner:
+                for q in range(nl):
+                    j = ib
+                    while brk[j] <= tc[q]:
+                        j += 1
+                    te[q] = min(min(nxt[q], tend), brk[j])
+            else:
+                for q in range(nl):
+                    te[q] = min(nxt[q], tend)
             for q in range(nl):
-                # a segment ends at the lane's next switch, the step's end, or the next
-                # break of a signal (so no RK4 stage straddles a jump)
-                tq = min(min(nxt[q], tend), brk[ibk[q]])
-                te[q] = tq
+                tq = te[q]
                 h[q] = (tq - tc[q]) / S
                 nbusy += 1 if tq > tc[q] else 0
                 nreg += 1 if (tc[q] == t) & (tq == tend) else 0
@@ -244,7 +258,6 @@ def _block(
                 #@PLANT
                 for q in range(nl):
                     tc[q] = te[q]
-                    ibk[q] += 1 if te[q] >= brk[ibk[q]] else 0
                 continue
             for i in range(n):
                 for q in range(nl):
@@ -318,7 +331,6 @@ def _block(
                                                    + 2.0 * kst[2, i, q] + kst[3, i, q])
             for q in range(nl):
                 tc[q] = te[q]
-                ibk[q] += 1 if te[q] >= brk[ibk[q]] else 0
         # a switch exactly at t_{k+1} holds from t_{k+1} on (right-continuous path)
         nsw = 0
         for q in range(nl):
