@@ -111,7 +111,7 @@ def _user_loop(sc, run=0):
 def test_users_loop_with_scipy_reproduces_simulate(which):
     """The same closed loop with the plant integrated by scipy (DOP853, rtol 1e-12) instead
     of the engine's RK4: the difference is RK4's error (measured 3.6e-11 in x, 1.3e-10 in u
-    on the paper, 5e-12 and 2.7e-10 on the matrices scenario). Before steps were split at
+    on the paper, 6e-12 and 4.4e-10 on the matrices scenario). Before steps were split at
     signal breaks, the paper's fault jump at 0.5 s alone gave 7e-3 rad/s."""
     sc = (prepare("paper", horizon=2.5, seed=5)[0] if which == "paper"
           else randomised_matrices(seed=3))
