@@ -7,6 +7,12 @@ Target: whole call under 0.5 s with Clarabel. Run: ``python benchmarks/bench_des
 
 from __future__ import annotations
 
+import os
+
+# as the command line runs the library (mjftc/cli/__init__.py): one BLAS thread, set before
+# numpy is imported (the library itself leaves the environment alone)
+os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
+
 import statistics
 import time
 

@@ -19,6 +19,12 @@ default), evaluated on the 1 kHz grid. Not a test.
 
 from __future__ import annotations
 
+import os
+
+# as the command line runs the library (mjftc/cli/__init__.py): one BLAS thread, set before
+# numpy is imported (the library itself leaves the environment alone)
+os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
+
 import argparse
 import json
 import resource

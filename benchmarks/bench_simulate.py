@@ -10,6 +10,12 @@ as a whole process (start to files written), warm compile cache. Medians of seve
 
 from __future__ import annotations
 
+import os
+
+# as the command line runs the library (mjftc/cli/__init__.py): one BLAS thread, set before
+# numpy is imported (the library itself leaves the environment alone)
+os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
+
 import argparse
 import statistics
 import subprocess
