@@ -147,3 +147,23 @@ def test_step_rejects_bad_input(mode, y, words):
     fc = mjftc.FlightComputer("paper")
     with pytest.raises(UsageError, match=words):
         fc.step(0.0, y, mode)
+
+
+@pytest.mark.parametrize("law", ["nftsm", "ntsm", "smc", "pd"])
+def test_nonzero_set_point_every_law(law):
+    """With x1_d != 0 the kernel equals the numpy loop (1e-9), and the tracked states settle
+    at the set-point, not at its mirror image (a sign error in z1 = x1 - x_d would put them
+    at -x_d or diverge)."""
+    xd = [0.1, -0.05]
+    # at 1 kHz, as the paper. (At 200 Hz the terminal laws with epsilon = 30 chatter on the
+    # surface once z1 is about 1e-5: a sampled sliding mode in which differences of rounding
+    # between the kernel's log/exp and numpy's power grow to 1e-2 in u, both loops staying
+    # within 2e-4 of each other in x; with epsilon = 10 they agree to 7e-13 there too.)
+    ctrl = {"law": "pd", "kp": 9.0, "kd": 6.0} if law == "pd" else {"law": law}
+    sc = matrices_scenario(controller=ctrl, reference={"x1": xd},
+                           simulation={"horizon": 4.0, "control_rate": 1000.0, "substeps": 1})
+    sc, pb = prepare(sc)
+    res = simulate_problem(pb, seed=1, runs=1)
+    ref = reference_run(pb, 1, 0)
+    assert _worst(res, 0, ref) < 1e-9
+    np.testing.assert_allclose(res.x[0, -1, :2], xd, atol=0.01)
