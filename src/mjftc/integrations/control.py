@@ -164,6 +164,37 @@ def _fault_matrix(F, N: int, n: int):
     return a
 
 
+def _checked_systems(ct, systems, N: int) -> list:
+    """The per-mode StateSpace list, or ScenarioError naming the mode and the problem."""
+    if isinstance(systems, (list, tuple)):
+        systems = list(systems)
+        if len(systems) != N:
+            raise ScenarioError(f"systems: {len(systems)} StateSpace systems for the "
+                                f"generator's {N} modes; give one per mode or a single one "
+                                "for all modes")
+    elif isinstance(systems, ct.StateSpace):
+        systems = [systems]
+    else:
+        raise ScenarioError(f"systems: a {type(systems).__name__}; give a control.StateSpace "
+                            "or a list of them, one per mode")
+    if not systems:
+        raise ScenarioError("systems: an empty list; give one control.StateSpace per mode")
+    for i, s in enumerate(systems, start=1):
+        if not isinstance(s, ct.StateSpace):
+            hint = (" (convert it with control.ss(sys))"
+                    if isinstance(s, ct.TransferFunction) else "")
+            raise ScenarioError(f"mode {i}: a {type(s).__name__}, not a control.StateSpace"
+                                + hint)
+        if s.dt != 0:
+            raise ScenarioError(f"mode {i}: dt = {s.dt!r}, a discrete-time system; give the "
+                                "continuous-time plant (dt = 0): mjftc samples it at "
+                                "simulation.control_rate itself")
+        if np.any(np.asarray(s.D) != 0):
+            raise ScenarioError(f"mode {i}: D must be zero (the plant model has no "
+                                "feedthrough)")
+    return systems
+
+
 def scenario_from_control(systems, generator, F, **sections):
     """A ``kind = "matrices"`` scenario from python-control plants.
 
@@ -195,32 +226,7 @@ def scenario_from_control(systems, generator, F, **sections):
     from ..scenario.schema import scenario_from_dict
 
     N = Generator(generator, field="generator").n_modes
-    if isinstance(systems, (list, tuple)):
-        systems = list(systems)
-        if len(systems) != N:
-            raise ScenarioError(f"systems: {len(systems)} StateSpace systems for the "
-                                f"generator's {N} modes; give one per mode or a single one "
-                                "for all modes")
-    elif isinstance(systems, ct.StateSpace):
-        systems = [systems]
-    else:
-        raise ScenarioError(f"systems: a {type(systems).__name__}; give a control.StateSpace "
-                            "or a list of them, one per mode")
-    if not systems:
-        raise ScenarioError("systems: an empty list; give one control.StateSpace per mode")
-    for i, s in enumerate(systems, start=1):
-        if not isinstance(s, ct.StateSpace):
-            hint = (" (convert it with control.ss(sys))"
-                    if isinstance(s, ct.TransferFunction) else "")
-            raise ScenarioError(f"mode {i}: a {type(s).__name__}, not a control.StateSpace"
-                                + hint)
-        if s.dt != 0:
-            raise ScenarioError(f"mode {i}: dt = {s.dt!r}, a discrete-time system; give the "
-                                "continuous-time plant (dt = 0): mjftc samples it at "
-                                "simulation.control_rate itself")
-        if np.any(np.asarray(s.D) != 0):
-            raise ScenarioError(f"mode {i}: D must be zero (the plant model has no "
-                                "feedthrough)")
+    systems = _checked_systems(ct, systems, N)
     n, m, p = systems[0].nstates, systems[0].ninputs, systems[0].noutputs
     for i, s in enumerate(systems[1:], start=2):
         if (s.nstates, s.ninputs, s.noutputs) != (n, m, p):
