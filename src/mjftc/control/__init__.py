@@ -2,9 +2,10 @@
 
 from . import nftsm  # noqa: F401, I001  (registers the packaged laws, the paper's first)
 from . import baselines  # noqa: F401, I001
-from .base import CONTROLLERS, ControllerLaw, ControllerParams, axes, sat
+from .base import CONTROLLERS, ControllerLaw, ControllerParams, ReachingGains, axes, sat
 
 #: the laws that come with mjftc (one compiled kernel serves them all)
 PACKAGED: tuple[str, ...] = CONTROLLERS.names()
 
-__all__ = ["CONTROLLERS", "PACKAGED", "ControllerLaw", "ControllerParams", "axes", "sat"]
+__all__ = ["CONTROLLERS", "PACKAGED", "ControllerLaw", "ControllerParams", "ReachingGains", "axes",
+           "sat"]

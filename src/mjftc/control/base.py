@@ -18,11 +18,12 @@ from collections.abc import Callable
 from typing import ClassVar
 
 import numpy as np
+from pydantic import Field
 
 from ..components import Component, Registry, Strict
 from ..model.system import SecondOrderForm
 
-__all__ = ["CONTROLLERS", "ControllerLaw", "ControllerParams", "sat", "axes"]
+__all__ = ["CONTROLLERS", "ControllerLaw", "ControllerParams", "ReachingGains", "sat", "axes"]
 
 #: every controller law, by ``controller.law``
 CONTROLLERS = Registry("controller law", "controller", "law", "nftsm")
@@ -32,6 +33,15 @@ class ControllerParams(Strict):
     """Base of the ``[controller]`` sections; each law's model fixes ``law`` to its name."""
 
     law: str
+
+
+class ReachingGains(ControllerParams):
+    """The reaching phase of a sliding surface s: s' = -epsilon s - eta sat(s / phi). Laws
+    on a surface share these gains (and keep them when a scenario switches between them)."""
+
+    epsilon: float = Field(30.0, ge=0, description="1/s, reaching rate of s (paper: 0.1)")
+    eta: float = Field(0.0, ge=0, description="rad/s^2, switching gain (0: off, as the paper)")
+    boundary_layer: float = Field(0.05, gt=0, description="rad, width phi of sat(s/phi)")
 
 
 def axes(v, k: int, name: str) -> np.ndarray:

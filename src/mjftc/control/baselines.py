@@ -14,19 +14,16 @@ from typing import Literal
 import numpy as np
 from pydantic import Field
 
-from .base import CONTROLLERS, ControllerLaw, ControllerParams, sat
+from .base import CONTROLLERS, ControllerLaw, ControllerParams, ReachingGains, sat
 
 __all__ = ["SMC", "PD", "SMCParams", "PDParams"]
 
 
-class SMCParams(ControllerParams):
+class SMCParams(ReachingGains):
     """``[controller]`` with ``law = "smc"``."""
 
     law: Literal["smc"] = "smc"
     c: float = Field(5.0, gt=0, description="1/s, slope of the linear SMC surface")
-    epsilon: float = Field(30.0, ge=0, description="1/s, reaching rate of s")
-    eta: float = Field(0.0, ge=0, description="rad/s^2, switching gain (0: off)")
-    boundary_layer: float = Field(0.05, gt=0, description="rad, width phi of sat(s/phi)")
 
 
 class PDParams(ControllerParams):

@@ -36,7 +36,7 @@ from typing import Literal
 import numpy as np
 from pydantic import Field, model_validator
 
-from .base import CONTROLLERS, ControllerLaw, ControllerParams, axes, sat
+from .base import CONTROLLERS, ControllerLaw, ReachingGains, axes, sat
 
 __all__ = ["NFTSM", "NTSM", "NFTSMParams", "NTSMParams"]
 
@@ -57,14 +57,11 @@ def _check_pq(p: int, q: int):
                          "1 < p/q < 2 (e.g. p = 7, q = 5)")
 
 
-class _TerminalParams(ControllerParams):
+class _TerminalParams(ReachingGains):
     p: int = 7
     q: int = 5
     k2: list[float] | float = Field(20.0, description="kappa_2, per axis")
-    epsilon: float = Field(30.0, ge=0, description="1/s, reaching rate of s (paper: 0.1)")
     chi: float = Field(0.0, ge=0, description="1/s, virtual-control gain of eq. (30)")
-    eta: float = Field(0.0, ge=0, description="rad/s^2, switching gain (0: off, as the paper)")
-    boundary_layer: float = Field(0.05, gt=0, description="rad, width phi of sat(s/phi)")
     z2_floor: float = Field(0.01, gt=0, description="rad/s, regularisation of |z2|^(1-p/q)")
 
 
