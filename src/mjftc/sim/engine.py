@@ -90,7 +90,8 @@ def structure(problem: Problem, observer=None) -> tuple[Structure, list[np.ndarr
         n=sysm.n, m=sysm.m, r=sysm.r, p=sysm.C.shape[1], kk=so.k,
         nsig_f=s.channels["f"].stop - s.channels["f"].start,
         nsig_g=s.channels["g"].stop - s.channels["g"].start, kinds=kinds,
-        laws=kernel_laws(problem.controller.name), observer=_emitting_observer(problem))
+        laws=kernel_laws(problem.controller.name), observer=_emitting_observer(problem),
+        plant=problem.scenario.plant.kind)
     return st, kinds
 
 

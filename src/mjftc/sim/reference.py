@@ -1,7 +1,8 @@
 """The closed loop in plain numpy, one run: the oracle the compiled kernel is tested against.
 
 The flight computer is :class:`mjftc.FlightComputer` (the components' numpy ``step``s); the
-plant is integrated as the kernel does it, written out independently:
+plant's right-hand side is the plant kind's numpy ``rhs``, integrated as the kernel does it,
+written out independently:
 
 - one control interval [t_k, t_k + Ts] is cut into segments at the mode switches and the
   signal breaks inside it (a switch exactly at t_{k+1} holds from t_{k+1});
@@ -61,11 +62,13 @@ def reference_run(problem, seed: int, run: int = 0, path: ModePath | None = None
     """Simulate run ``run`` of ``problem`` (its draws from ``run_rng(seed, run)``; ``path``
     overrides the mode path) with the numpy flight computer and plant."""
     from ..flight import FlightComputer
+    from ..model.plants import PLANTS
 
     _, x0, prm, drawn = problem.draw_run(seed, run)
     path = drawn if path is None else path
     fc = FlightComputer.from_problem(problem, params=prm)
     sysm, sig = problem.system, problem.signals
+    plant = PLANTS.get(problem.scenario.plant.kind)
     S, Ts, K = int(problem.scenario.simulation.substeps), problem.Ts, problem.nsteps
     breaks = sig.breaks()
     n, m, r = sysm.n, sysm.m, sysm.r
@@ -88,7 +91,7 @@ def reference_run(problem, seed: int, run: int = 0, path: ModePath | None = None
             def rhs(ts, z, end, j=j, u=u):
                 f = sig.evaluate("f", [ts], prm, left=end)[0]
                 g = sig.evaluate("g", [ts], prm, left=end)[0]
-                return sysm.A[j] @ z + sysm.B[j] @ (u + f) + sysm.F[j] @ g
+                return plant.rhs(sysm, j, z, u + f, g)
 
             x = _rk4(x, a, b, S, rhs)
     return out

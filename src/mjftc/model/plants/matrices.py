@@ -13,7 +13,8 @@ import numpy as np
 from pydantic import field_validator
 
 from ...components import finite_entries
-from .base import PLANTS, Plant, PlantParams
+from .base import PLANTS, PlantParams
+from .linear import LinearPlant
 
 __all__ = ["Matrices", "MatricesSection"]
 
@@ -56,7 +57,7 @@ def _stack(M, N: int, name: str) -> np.ndarray:
 
 
 @PLANTS.register
-class Matrices(Plant):
+class Matrices(LinearPlant):
     """Any Markov jump linear plant by its per-mode matrices."""
 
     name = "matrices"

@@ -13,7 +13,8 @@ import numpy as np
 from pydantic import Field, field_validator
 
 from ...components import finite_entries
-from .base import PLANTS, Plant, PlantParams
+from .base import PLANTS, PlantParams
+from .linear import LinearPlant
 
 __all__ = ["QDRONE", "QuadrotorParams", "attitude_matrices", "DEFAULT_EFFECTIVENESS",
            "Quadrotor", "QuadrotorSection"]
@@ -85,7 +86,7 @@ class QuadrotorSection(PlantParams):
 
 
 @PLANTS.register
-class Quadrotor(Plant):
+class Quadrotor(LinearPlant):
     """The paper's attitude model (13) with per-mode actuator effectiveness."""
 
     name = "quadrotor"

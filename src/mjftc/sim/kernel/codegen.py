@@ -26,7 +26,7 @@ import importlib.util
 import os
 import sys
 import tempfile
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
@@ -58,12 +58,16 @@ class Structure:
     kinds: tuple  # per matrix of _MATS: tuple of rows of entry kinds (0, 1, 2)
     laws: tuple = ()  # controller laws served, by name; the kernel's ``law`` indexes it
     observer: str = "fafe"  # the observer law whose code the kernel runs
+    # the plant kind whose code the kernel runs (kinds with the same code give the same
+    # source, hence the same key and kernel file)
+    plant: str = field(default="quadrotor", repr=False)
 
     @classmethod
-    def of(cls, *, n, m, r, p, kk, nsig_f, nsig_g, kinds, laws, observer="fafe") -> Structure:
+    def of(cls, *, n, m, r, p, kk, nsig_f, nsig_g, kinds, laws, observer="fafe",
+           plant="quadrotor") -> Structure:
         ks = tuple(tuple(tuple(int(v) for v in row) for row in np.asarray(k)) for k in kinds)
         return cls(int(n), int(m), int(r), int(p), int(kk), int(nsig_f), int(nsig_g), ks,
-                   tuple(laws), str(observer))
+                   tuple(laws), str(observer), str(plant))
 
     def kind(self, mat: str) -> tuple:
         return self.kinds[sec.MATS.index(mat)]

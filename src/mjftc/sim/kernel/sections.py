@@ -8,7 +8,8 @@ generic loops (zero, then the terms in index order), so a lane computes the same
 either branch. The observer's sections come from the observer law
 (:meth:`~mjftc.estimation.fafe.FAFEObserver.emit_correct`, ``emit_predict``), the control
 law's from each controller law (:meth:`~mjftc.control.ControllerLaw.emit`); the plant's
-RK4 (:func:`plant`) is the code of every packaged plant kind, all linear per mode.
+RK4 (:func:`plant`) the plant kind's (:meth:`mjftc.model.plants.linear.LinearPlant.emit_step`
+for the packaged kinds, all linear per mode).
 """
 
 from __future__ import annotations
@@ -117,6 +118,12 @@ def _observer_law(st):
     return OBSERVERS.get(st.observer)
 
 
+def _plant_law(st):
+    from ...model.plants import PLANTS
+
+    return PLANTS.get(st.plant)
+
+
 def _law_classes(st):
     from ...control import CONTROLLERS
 
@@ -197,72 +204,9 @@ def observer(st, w, ml) -> Emit:
 
 
 def plant(st, w, ml) -> Emit:
-    """RK4 over the whole interval for every lane, the forcing from the signal table: one
-    lane loop for B_i u, then one per RK4 sub-step."""
-    n, m, r = st.n, st.m, st.r
-    kB, kF = st.kind("B"), st.kind("F")
+    """The plant's interval on the regular grid, from the plant kind's code."""
     e = Emit()
-    e("for q in range(nl):")
-    _load(e, 1, w, ("U", "u", m))
-    for i in range(n):
-        _sum(e, 1, f"bu_{i}", "0.0", [_term(st, ml, "B", i, j, f"u_{j}") for j in range(m)])
-        e(f"{_w(w, 'BU', i)} = bu_{i}", 1)
-    e("for st in range(S):")
-    # table values at the stage times, and the constant entries times them (the product
-    # once, outside the lane loop, as the generic branch forms it)
-    e("jt = 2 * S * k + 2 * st", 1)
-    for sx in range(3):
-        lt = "l" if sx == 2 else ""  # a sub-step's end: the left limits
-        for c in range(st.nsig_f):
-            if any(kB[i][c] for i in range(n)):
-                e(f"tf_{sx}_{c} = tab_f{lt}[jt + {sx}, {c}]", 1)
-        for c in range(st.nsig_g):
-            if any(kF[i][c] for i in range(n)):
-                e(f"tg_{sx}_{c} = tab_g{lt}[jt + {sx}, {c}]", 1)
-        for i in range(n):
-            for c in range(st.nsig_f):
-                if kB[i][c] == 1:
-                    e(f"pb_{sx}_{i}_{c} = kc_B_{i}_{c} * tf_{sx}_{c}", 1)
-            for c in range(st.nsig_g):
-                if kF[i][c] == 1:
-                    e(f"pf_{sx}_{i}_{c} = kc_F_{i}_{c} * tg_{sx}_{c}", 1)
-    e("for q in range(nl):", 1)
-    e(f"hq = {_w(w, 'H')}", 2)
-    _load(e, 2, w, ("X", "x", n), ("BU", "bu", n))
-    forced = [any(kB[i][c] for c in range(st.nsig_f)) or any(kF[i][c] for c in range(st.nsig_g))
-              for i in range(n)]
-    for sx in range(3):
-        for i in range(n):
-            if not forced[i]:
-                e(f"f{sx}_{i} = bu_{i} + 0.0", 2)
-                continue
-            terms = []
-            for c in range(st.nsig_f):
-                kd = kB[i][c]
-                if kd == 1:
-                    terms.append(f"pb_{sx}_{i}_{c}")
-                elif kd == 2:
-                    terms.append(f"ML[{ml['B'] + i * m + c} * L + q] * tf_{sx}_{c}")
-            for c in range(st.nsig_g):
-                kd = kF[i][c]
-                if kd == 1:
-                    terms.append(f"pf_{sx}_{i}_{c}")
-                elif kd == 2:
-                    terms.append(f"ML[{ml['F'] + i * r + c} * L + q] * tg_{sx}_{c}")
-            _sum(e, 2, "sf_", "0.0", terms)
-            e(f"f{sx}_{i} = bu_{i} + sf_", 2)
-    src = [f"x_{j}" for j in range(n)]
-    for stage, sx, cstep in ((1, 0, None), (2, 1, "0.5"), (3, 1, "0.5"), (4, 2, "1.0")):
-        if cstep is not None:
-            for i in range(n):
-                e(f"xs_{i} = x_{i} + {cstep} * hq * rk{stage - 1}_{i}", 2)
-            src = [f"xs_{j}" for j in range(n)]
-        for i in range(n):
-            _sum(e, 2, f"rk{stage}_{i}", f"f{sx}_{i}",
-                 [_term(st, ml, "A", i, j, src[j]) for j in range(n)])
-    for i in range(n):
-        e(f"{_w(w, 'X', i)} = x_{i} + (hq / 6.0) * (rk1_{i} + 2.0 * rk2_{i} + 2.0 * rk3_{i} "
-          f"+ rk4_{i})", 2)
+    _plant_law(st).emit_step(e, Ctx(st, w, ml))
     return e
 
 

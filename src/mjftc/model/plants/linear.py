@@ -1,0 +1,96 @@
+"""Plants that are linear in each mode, eq. (17): x' = A_i x + B_i (u + f(t)) + F_i g(t).
+
+:class:`LinearPlant` is the base of the packaged kinds (``quadrotor``, ``matrices``): its
+numpy right-hand side (:meth:`LinearPlant.rhs`, what :mod:`mjftc.sim.reference` integrates)
+and the kernel code of one control interval on the regular grid (:meth:`LinearPlant.
+emit_step`, RK4 with the forcing from the signal tables). A plant kind of another form (a
+nonlinear vehicle) brings its own pair.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from .base import Plant
+
+__all__ = ["LinearPlant"]
+
+
+class LinearPlant(Plant):
+    """A plant kind whose dynamics are eq. (17) with the matrices of :meth:`Plant.system`."""
+
+    @staticmethod
+    def rhs(system, mode: int, x, v, g) -> np.ndarray:
+        """x' in mode ``mode`` (0-based) with the input v = u + f and the channels g."""
+        return system.A[mode] @ x + system.B[mode] @ v + system.F[mode] @ g
+
+    @staticmethod
+    def emit_step(e, ctx) -> None:
+        """RK4 over the whole interval for every lane, the forcing from the signal table: one
+        lane loop for B_i u, then one per RK4 sub-step (stage ends at the left limits)."""
+        st = ctx.st
+        n, m = st.n, st.m
+        kB, kF = st.kind("B"), st.kind("F")
+        e("for q in range(nl):")
+        ctx.load(e, 1, ("U", "u", m))
+        for i in range(n):
+            ctx.sum(e, 1, f"bu_{i}", "0.0", [ctx.term("B", i, j, f"u_{j}") for j in range(m)])
+            e(f"{ctx.w('BU', i)} = bu_{i}", 1)
+        e("for st in range(S):")
+        # table values at the stage times, and the constant entries times them (the product
+        # once, outside the lane loop, as the generic branch forms it)
+        e("jt = 2 * S * k + 2 * st", 1)
+        for sx in range(3):
+            lt = "l" if sx == 2 else ""  # a sub-step's end: the left limits
+            for c in range(st.nsig_f):
+                if any(kB[i][c] for i in range(n)):
+                    e(f"tf_{sx}_{c} = tab_f{lt}[jt + {sx}, {c}]", 1)
+            for c in range(st.nsig_g):
+                if any(kF[i][c] for i in range(n)):
+                    e(f"tg_{sx}_{c} = tab_g{lt}[jt + {sx}, {c}]", 1)
+            for i in range(n):
+                for c in range(st.nsig_f):
+                    if kB[i][c] == 1:
+                        e(f"pb_{sx}_{i}_{c} = kc_B_{i}_{c} * tf_{sx}_{c}", 1)
+                for c in range(st.nsig_g):
+                    if kF[i][c] == 1:
+                        e(f"pf_{sx}_{i}_{c} = kc_F_{i}_{c} * tg_{sx}_{c}", 1)
+        e("for q in range(nl):", 1)
+        e(f"hq = {ctx.w('H')}", 2)
+        ctx.load(e, 2, ("X", "x", n), ("BU", "bu", n))
+        LinearPlant._emit_forcing(e, ctx)
+        src = [f"x_{j}" for j in range(n)]
+        for stage, sx, cstep in ((1, 0, None), (2, 1, "0.5"), (3, 1, "0.5"), (4, 2, "1.0")):
+            if cstep is not None:
+                for i in range(n):
+                    e(f"xs_{i} = x_{i} + {cstep} * hq * rk{stage - 1}_{i}", 2)
+                src = [f"xs_{j}" for j in range(n)]
+            for i in range(n):
+                ctx.sum(e, 2, f"rk{stage}_{i}", f"f{sx}_{i}",
+                        [ctx.term("A", i, j, src[j]) for j in range(n)])
+        for i in range(n):
+            e(f"{ctx.w('X', i)} = x_{i} + (hq / 6.0) * (rk1_{i} + 2.0 * rk2_{i} + 2.0 * rk3_{i} "
+              f"+ rk4_{i})", 2)
+
+    @staticmethod
+    def _emit_forcing(e, ctx) -> None:
+        """f{sx}_i = (B_i u)_i + (B_i f + F_i g)_i at the three stage times sx."""
+        st = ctx.st
+        n = st.n
+        kB, kF = st.kind("B"), st.kind("F")
+        forced = [any(kB[i][c] for c in range(st.nsig_f))
+                  or any(kF[i][c] for c in range(st.nsig_g)) for i in range(n)]
+        for sx in range(3):
+            for i in range(n):
+                if not forced[i]:
+                    e(f"f{sx}_{i} = bu_{i} + 0.0", 2)
+                    continue
+                terms = []
+                for c in range(st.nsig_f):
+                    terms.append(f"pb_{sx}_{i}_{c}" if kB[i][c] == 1
+                                 else ctx.term("B", i, c, f"tf_{sx}_{c}"))
+                for c in range(st.nsig_g):
+                    terms.append(f"pf_{sx}_{i}_{c}" if kF[i][c] == 1
+                                 else ctx.term("F", i, c, f"tg_{sx}_{c}"))
+                ctx.sum(e, 2, "sf_", "0.0", terms)
+                e(f"f{sx}_{i} = bu_{i} + sf_", 2)
