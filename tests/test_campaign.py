@@ -378,3 +378,24 @@ def test_percentile_bands_equal_numpy_nanpercentile():
         ref = np.nanpercentile(a, [5, 50, 95], axis=0).T
     assert np.array_equal(_percentile_bands(a), ref, equal_nan=True)
     assert np.all(np.isnan(_percentile_bands(a)[3]))
+
+
+def test_error_moment_statistics_recomputed_from_the_runs(tmp_path):
+    """summary.json's E||e(t)||^2 curve and its 95 % interval against the same runs simulated
+    directly and reduced with numpy (mean, sample std, 1.96 std / sqrt(n)): a wrong mean,
+    variance or half-width in the campaign's reduction cannot pass."""
+    sc = _linear(horizon=0.6)
+    s = run_campaign(sc, tmp_path / "mc", runs=120, chunk=50, workers=1)
+    pb = build_problem(sc)
+    res = simulate_problem(pb, seed=s["seed"], runs=120)
+    step = int(round(s["record_step"] / pb.Ts))
+    e2 = (np.sum((res.x - res.xhat) ** 2, axis=2)
+          + np.sum((res.g - res.ghat) ** 2, axis=2))[:, ::step]
+    mean = e2.mean(axis=0)
+    half = 1.959963984540054 * e2.std(axis=0, ddof=1) / np.sqrt(e2.shape[0])
+    got = s["e2_t"]
+    np.testing.assert_allclose(got["t"], res.t[::step], atol=1e-12)
+    np.testing.assert_allclose(got["mean"], mean, rtol=1e-9, atol=1e-15)
+    np.testing.assert_allclose(np.asarray(got["ci95_high"]) - mean, half, rtol=1e-6,
+                               atol=1e-15)
+    np.testing.assert_allclose(mean - np.asarray(got["ci95_low"]), half, rtol=1e-6, atol=1e-15)
