@@ -91,3 +91,31 @@ def test_run_generators_independent_of_order():
     _ = run_rng(1, 4).random(3)
     np.testing.assert_array_equal(a, run_rng(1, 5).random(3))
     assert not np.array_equal(a, run_rng(1, 6).random(3))
+
+
+def test_mean_holding_times_within_4_sigma():
+    """The mean holding time in mode i is 1 / |Pi_ii|; with thousands of visits per mode the
+    mean of n exponentials has sd (1/|Pi_ii|) / sqrt(n), so a 10 % error is > 6 sigma."""
+    gen = Generator(PI)
+    path = gen.sample_path(run_rng(13, 0), 0, 1e5)
+    hold = np.diff(path.times)
+    left = path.modes[:-1]
+    for i in range(4):
+        h = hold[left == i]
+        assert h.size > 3000, (i, h.size)
+        tau = 1.0 / -PI[i, i]
+        assert abs(h.mean() - tau) < 4 * tau / np.sqrt(h.size), (i, h.mean(), tau)
+
+
+def test_transient_law_from_one_mode_at_several_times():
+    """P(r(t) = i | r(0) = 1) against p0^T expm(Pi t) at early and late times, out of the
+    stationary distribution (where a wrong holding-time law shows most), within 4 sigma."""
+    gen = Generator(PI)
+    ts = np.array([0.25, 0.5, 1.0, 2.0, 4.0])
+    R = 20000
+    modes = np.array([gen.sample_path(run_rng(17, r), 0, 4.0).mode_at(ts) for r in range(R)])
+    for k, t in enumerate(ts):
+        p = scipy.linalg.expm(np.asarray(PI) * t)[0]
+        freq = np.bincount(modes[:, k], minlength=4) / R
+        sd = np.sqrt(p * (1 - p) / R)
+        assert np.all(np.abs(freq - p) < 4 * sd + 1e-12), (t, freq, p)
