@@ -119,3 +119,4 @@ def test_transient_law_from_one_mode_at_several_times():
         freq = np.bincount(modes[:, k], minlength=4) / R
         sd = np.sqrt(p * (1 - p) / R)
         assert np.all(np.abs(freq - p) < 4 * sd + 1e-12), (t, freq, p)
+

@@ -1,0 +1,29 @@
+"""Per-run draws of a scenario (Problem.draw_run) against their laws."""
+
+import numpy as np
+import scipy.stats
+from conftest import matrices_scenario
+
+from mjftc.scenario.assemble import build_problem
+
+
+def test_per_run_parameter_draws_follow_their_laws():
+    """randomize.parameters: uniform, normal and choice draws over 4000 runs against their
+    laws (KS tests; choice frequencies within 4 sigma); the nominal value where a parameter
+    is not randomised; the draws reproducible per (seed, run)."""
+    sc = matrices_scenario(
+        parameters={"a": 0.5, "b": 1.0, "c": 2.0, "d": 7.0},
+        channels={"g": ["a*sin(t) + b", "c + d"], "f": ["0", "0"]},
+        randomize={"parameters": {
+            "a": {"dist": "uniform", "low": 0.2, "high": 0.8},
+            "b": {"dist": "normal", "mean": 1.0, "std": 0.5},
+            "c": {"dist": "choice", "values": [1.0, 2.0, 4.0]}}})
+    pb = build_problem(sc)
+    draws = np.array([pb.draw_run(9, r)[2] for r in range(4000)])
+    assert pb.param_names == ["a", "b", "c", "d"]
+    assert scipy.stats.kstest(draws[:, 0], "uniform", args=(0.2, 0.6)).pvalue > 1e-3
+    assert scipy.stats.kstest(draws[:, 1], "norm", args=(1.0, 0.5)).pvalue > 1e-3
+    freq = np.array([np.mean(draws[:, 2] == v) for v in (1.0, 2.0, 4.0)])
+    assert np.all(np.abs(freq - 1 / 3) < 4 * np.sqrt((1 / 3) * (2 / 3) / 4000)), freq
+    assert np.all(draws[:, 3] == 7.0)
+    np.testing.assert_array_equal(pb.draw_run(9, 17)[2], draws[17])
