@@ -1,7 +1,7 @@
 """One 10 s paper run: mjftc's sampled-data kernel vs python-control's input_output_response.
 
 python-control simulates the same closed loop in continuous time (plant, observer (26) with
-(28) in integrated form, NFTSM law of control/laws.py inside one right-hand side, mode from
+(28) in integrated form, the NFTSM law (its numpy step) inside one right-hand side, mode from
 the same sampled path), RK45 on the 1 kHz output grid. Also times `mjftc simulate paper`
 as a whole process (start to files written), warm compile cache. Medians of several repeats.
 

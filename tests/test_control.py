@@ -1,4 +1,4 @@
-"""Control laws: the kernel's first input against a numpy transcription of control/laws.py."""
+"""Control laws: the kernel's first input against a numpy transcription of the laws (control/)."""
 
 import numpy as np
 import pytest

@@ -71,7 +71,7 @@ def flag_terms(*params: str, errors: tuple[type[MjftcError], ...] = (UsageError,
 
 def compile_notice(problem):
     """One line on stderr when the kernel of ``problem`` must be compiled first (once per
-    structure of the system and machine, see mjftc.sim.codegen)."""
+    structure of the system and machine, see mjftc.sim.kernel.codegen)."""
     from ..sim.engine import kernel_cached
 
     if not kernel_cached(problem):
