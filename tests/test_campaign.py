@@ -69,6 +69,29 @@ def linear_campaign(tmp_path_factory):
     return sc, out, s
 
 
+@pytest.fixture(scope="module")
+def autonomous_campaign(tmp_path_factory):
+    """The linear example with the plant's A, B the same in every mode and the observer's
+    gains different per mode (two pole sets, from a gains file): the error dynamics jump with
+    the mode but stay autonomous between a switch and the next sample, where the exact second
+    moment applies (summary's exact_second_moment.applies)."""
+    from mjftc.design.poles import place_observer
+    from mjftc.scenario.assemble import build_system
+
+    d = tmp_path_factory.mktemp("aut")
+    sc = _linear()
+    sc.plant.A, sc.plant.B = [sc.plant.A[0]] * 2, [sc.plant.B[0]] * 2
+    system = build_system(sc)
+    g1 = place_observer(system, [-6.0, -7.0, -8.0, -9.0, -10.0, -11.0], 0.0)
+    g2 = place_observer(system, [-3.0, -4.0, -12.0, -13.0, -5.0, -6.5], 0.0)
+    g1.L[1], g1.T[1] = g2.L[1], g2.T[1]
+    (d / "gains.json").write_text(json.dumps(g1.to_json()))
+    sc.observer = type(sc.observer).model_validate(
+        {**sc.observer.model_dump(), "design": "file", "gains_file": str(d / "gains.json")})
+    s = run_campaign(sc, d / "mc", runs=3000, chunk=500, workers=2)
+    return sc, d / "mc", s
+
+
 def test_mode_occupancy_matches_transient_law(linear_campaign):
     """Time fraction in each mode and P(r(t) = i) vs p0^T expm(Pi t), within 4 sigma."""
     sc, out, s = linear_campaign
@@ -131,9 +154,20 @@ def _exact_e2(pb, t):
     return out
 
 
-def test_mean_square_error_within_ci_of_exact_second_moment(linear_campaign):
-    sc, out, s = linear_campaign
+def test_mean_square_error_within_ci_of_exact_second_moment(autonomous_campaign):
+    """Where the exact moment applies (autonomous error between a switch and the next
+    sample), the Monte Carlo mean of ||e(t)||^2 against it, with error dynamics that differ
+    between the modes. (With the plant's A, B per mode it does not apply: the Monte Carlo
+    mean drifts above it once e has decayed, 8 % at t = 1 s, z = 4.6 with 4000 runs; this
+    test passed for one seed only while it used that scenario.)"""
+    sc, out, s = autonomous_campaign
     pb = build_problem(sc)
+    from mjftc.estimation.adaptive import error_matrix
+
+    M = error_matrix(pb.system.A, pb.system.C, pb.system.F, pb.gains.L,
+                     np.einsum("ab,ibp->iap", pb.gains.Lambda, pb.gains.T), pb.gains.zeta)
+    assert np.max(np.abs(M[0] - M[1])) > 1.0  # the jumps matter
+    assert s["exact_second_moment"]["applies"]["exactly"]
     e2 = s["e2_t"]
     t = np.asarray(e2["t"])
     mean = np.asarray(e2["mean"])
@@ -141,8 +175,10 @@ def test_mean_square_error_within_ci_of_exact_second_moment(linear_campaign):
     exact = _exact_e2(pb, t)
     assert exact.min() > 0 and exact.max() > 2 * exact.min()  # a non-trivial reference
     z = np.abs(mean - exact) / (half / 1.96)
-    # pointwise 95 % CIs of a correlated curve: most samples inside, none far outside
-    assert np.mean(z <= 1.96) >= 0.8, np.mean(z <= 1.96)
+    # the curve's errors are strongly correlated in t, so "most samples inside the pointwise
+    # CI" is no law (seeds 11 and 21 put 63 % and 59 % inside, with max z 3.1 and 2.9); a
+    # bound on the largest standardised deviation over the ~100 samples is (P(|z| > 4.5) is
+    # 7e-6 per sample). Measured with seeds 3, 5, 7, 11, 13, 21: max z 1.1 to 3.1.
     assert np.max(z) < 4.5, np.max(z)
     # the campaign's own comparison (if certify.second_moments exists) agrees with ours
     ex = s["exact_second_moment"]
@@ -378,6 +414,11 @@ def test_percentile_bands_equal_numpy_nanpercentile():
         ref = np.nanpercentile(a, [5, 50, 95], axis=0).T
     assert np.array_equal(_percentile_bands(a), ref, equal_nan=True)
     assert np.all(np.isnan(_percentile_bands(a)[3]))
+
+
+def test_exact_moment_says_where_it_does_not_apply(linear_campaign):
+    applies = linear_campaign[2]["exact_second_moment"]["applies"]
+    assert not applies["exactly"] and applies["why"].startswith("A, B change with the mode")
 
 
 def test_error_moment_statistics_recomputed_from_the_runs(tmp_path):

@@ -218,7 +218,27 @@ def _exact_moment(pb, t: np.ndarray, mean: np.ndarray, half: np.ndarray) -> dict
         "fraction_of_times_exact_inside_ci95": float(np.mean(inside)),
         "note": "continuous-time coupled moment equations of e' = M_r e; the campaign "
                 "runs the sampled-data observer (first-order accurate in Ts)",
+        "applies": _moment_applies(pb),
     }
+
+
+def _moment_applies(pb) -> dict:
+    """Whether the simulated error is the autonomous e' = M_r e the exact moment solves. The
+    flight computer takes a switch at the next sample; until then its model is the old
+    mode's, and where the plant's A, B, C or F change with the mode the error is driven by
+    (A_i - A_j) x + (B_i - B_j) u + ..., which the moment omits (measured: the Monte Carlo
+    mean 8 % above it at t = 1 s, 4.6 standard errors, once e has decayed; docs/DECISIONS)."""
+    sysm = pb.system
+    moving = [nm for nm in ("A", "B", "C", "F")
+              if not np.array_equal(getattr(sysm, nm), getattr(sysm, nm)[:1].repeat(
+                  sysm.n_modes, axis=0))]
+    if not moving:
+        return {"exactly": True, "why": "the plant's A, B, C, F are the same in every mode: "
+                "between a switch and the next sample the error stays autonomous"}
+    return {"exactly": False, "why": f"{', '.join(moving)} change with the mode: between a "
+            "switch and the next sample the observer's model is the old mode's and the "
+            "error is driven by the state and the input, which the exact moment omits "
+            "(expect the Monte Carlo mean above it once e has decayed)"}
 
 
 def _jsonable(o):
