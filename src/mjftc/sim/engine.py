@@ -10,7 +10,6 @@ import numpy as np
 
 from ..control import PACKAGED
 from ..estimation.adaptive import discretize_observer
-from ..estimation.fafe import OBSERVERS
 from ..model.markov import ModePath
 from ..scenario.assemble import Problem, mode_path_arrays
 from .kernel.args import KernelArgs
@@ -90,7 +89,7 @@ def structure(problem: Problem, observer=None) -> tuple[Structure, list[np.ndarr
         n=sysm.n, m=sysm.m, r=sysm.r, p=sysm.C.shape[1], kk=so.k,
         nsig_f=s.channels["f"].stop - s.channels["f"].start,
         nsig_g=s.channels["g"].stop - s.channels["g"].start, kinds=kinds,
-        laws=kernel_laws(problem.controller.name), observer=_emitting_observer(problem),
+        laws=kernel_laws(problem.controller.name), observer=problem.scenario.observer.law,
         plant=problem.scenario.plant.kind)
     return st, kinds
 
@@ -99,14 +98,6 @@ def kernel_laws(law: str) -> tuple[str, ...]:
     """The controller laws one kernel serves: every packaged law (so the variants of a
     comparison share one compiled kernel), and ``law`` if it is not one of them."""
     return PACKAGED if law in PACKAGED else (*PACKAGED, law)
-
-
-def _emitting_observer(problem: Problem) -> str:
-    """The observer law that defines the kernel code of ``problem``'s law (the conventional
-    law runs FAFE's code with zeta = 0: one kernel for both)."""
-    cls = OBSERVERS.get(problem.scenario.observer.law)
-    owner = next(c for c in cls.__mro__ if "emit_correct" in c.__dict__)
-    return owner.name
 
 
 def _observer(problem: Problem):

@@ -57,9 +57,10 @@ class Structure:
     nsig_g: int
     kinds: tuple  # per matrix of _MATS: tuple of rows of entry kinds (0, 1, 2)
     laws: tuple = ()  # controller laws served, by name; the kernel's ``law`` indexes it
-    observer: str = "fafe"  # the observer law whose code the kernel runs
-    # the plant kind whose code the kernel runs (kinds with the same code give the same
-    # source, hence the same key and kernel file)
+    # the observer law and plant kind whose code the kernel runs: not in the source's header,
+    # so components with the same code (fafe and conventional; quadrotor and matrices) give
+    # the same source, hence the same key and kernel file
+    observer: str = field(default="fafe", repr=False)
     plant: str = field(default="quadrotor", repr=False)
 
     @classmethod
