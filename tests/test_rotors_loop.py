@@ -184,37 +184,36 @@ def test_imu_sensors_need_a_plant_that_measures_angles_and_rates():
         prepare(sc)
 
 
-def test_what_only_the_numpy_loop_runs_is_served_there_and_refused_elsewhere(tmp_path):
-    """simulate runs qdrone-rotors (and the paper with a delayed mode) on the numpy loop:
-    the result is reference_run's record (x the design-state part, the rotor speeds,
-    commands, believed mode and saturation beside it), and trajectory.csv holds it; the
-    compiled kernel or a campaign is refused in one line (exit 2, nothing written)."""
+def test_rotor_vehicle_runs_on_the_kernel_and_the_linear_kinds_delayed_on_the_loop(tmp_path):
+    """simulate runs qdrone-rotors on its compiled kernel: the result is reference_run's
+    record to 1e-9 (x the design-state part, the rotor speeds, commands, believed mode and
+    saturation beside it), trajectory.csv holds it, and a campaign runs. The paper with a
+    delayed mode (the linear kernel knows the mode) is served by the numpy loop and refused
+    as a campaign in one line (exit 2, nothing written)."""
     import mjftc
     from mjftc.errors import UsageError
     from mjftc.sim.engine import simulate_problem
     from mjftc.sim.reference import reference_run
 
     res = mjftc.simulate("qdrone-rotors", horizon=0.2)
-    assert res.engine == "reference"
+    assert res.engine == "kernel"
     pb = res.problem
     ref = reference_run(pb, pb.scenario.simulation.seed, 0)
     n = pb.system.n
-    np.testing.assert_array_equal(res.x[0], ref.x[:, :n])
-    np.testing.assert_array_equal(res.plant["x"][0], ref.x[:, n:])
-    np.testing.assert_array_equal(res.plant["command"][0], ref.command)
+    np.testing.assert_allclose(res.x[0], ref.x[:, :n], rtol=0, atol=1e-9)
+    np.testing.assert_allclose(res.plant["x"][0], ref.x[:, n:], rtol=1e-12)
+    np.testing.assert_allclose(res.plant["command"][0], ref.command, rtol=1e-12)
     np.testing.assert_array_equal(res.plant["believed"][0], ref.believed)
     np.testing.assert_array_equal(res.plant["saturated"][0], ref.saturated)
-    np.testing.assert_array_equal(res.u[0], ref.u)
+    np.testing.assert_allclose(res.u[0], ref.u, rtol=0, atol=1e-9)
     assert res.plant["x_names"] == ref.state_names[n:]
-    with pytest.raises(UsageError, match="plant kind 'quadrotor-rotors' has no kernel code"):
-        simulate_problem(pb, seed=1, engine="kernel")
-    with pytest.raises(UsageError, match="not yet a campaign"):
-        simulate_problem(pb, seed=1, runs=10)
     sc = resolve_scenario("paper").model_copy(deep=True)
     sc.mode_information = ModeInformation(kind="delayed", delay=0.02)
     d = mjftc.simulate(sc)  # the paper's path switches 5 times in 10 s
     assert d.engine == "reference" and d.plant["x"].shape[2] == 0
     assert (d.plant["believed"][0] != d.mode[0]).any()  # told 20 ms late
+    with pytest.raises(UsageError, match="the kernel knows the mode"):
+        simulate_problem(d.problem, seed=1, engine="kernel")
     out = tmp_path / "o"
     r = CliRunner().invoke(app, ["simulate", "qdrone-rotors", "--out", str(out),
                                  "--horizon", "0.2"])
@@ -226,14 +225,23 @@ def test_what_only_the_numpy_loop_runs_is_served_there_and_refused_elsewhere(tmp
     assert len(rows) == ref.t.size
     for j, name in enumerate(ref.command_names):
         np.testing.assert_allclose([float(row[f"cmd:{name}"]) for row in rows],
-                                   ref.command[:, j], rtol=1e-15)
+                                   ref.command[:, j], rtol=1e-12)
     np.testing.assert_allclose([float(row["x:" + ref.state_names[n]]) for row in rows],
-                               ref.x[:, n], rtol=1e-15)
+                               ref.x[:, n], rtol=1e-12)
     assert [int(row["believed_mode"]) for row in rows] == list(ref.believed + 1)
-    r = CliRunner().invoke(app, ["montecarlo", "qdrone-rotors", "--runs", "8", "--out",
+    short = tmp_path / "short.toml"
+    short.write_text(tomli_w.dumps(scenario_dict(_scenario(simulation={"horizon": 0.2}))))
+    r = CliRunner().invoke(app, ["montecarlo", str(short), "--runs", "8", "--out",
                                  str(tmp_path / "mc")])
+    assert r.exit_code == 0, r.stderr
+    assert (tmp_path / "mc" / "summary.json").exists()
+    pdir = tmp_path / "pd.toml"
+    d2 = scenario_dict(sc)
+    pdir.write_text(tomli_w.dumps(d2))
+    r = CliRunner().invoke(app, ["montecarlo", str(pdir), "--runs", "8", "--out",
+                                 str(tmp_path / "mc2")])
     assert r.exit_code == 2 and len(r.stderr.strip().splitlines()) == 1
-    assert not (tmp_path / "mc").exists()
+    assert not (tmp_path / "mc2").exists()
 
 
 @pytest.mark.parametrize("horizon, rate, ok", [(10.0, 250.0, True), (10.0, 333.0, True),

@@ -57,9 +57,9 @@ def test_draws_reproducible_per_run_and_documented_order():
     c = imu_noise(sens, sensor_rng(5, 4), 1e-3, 99)
     np.testing.assert_array_equal(a.gyro_white, b.gyro_white)
     assert not np.allclose(a.gyro_white, c.gyro_white)
-    # the order: per sample, 3 gyro normals, 3 bias steps, 3 attitude normals
-    z = np.random.default_rng(np.random.SeedSequence(5, spawn_key=(3, 1))).standard_normal(
-        (100, 9))
+    # the order: per sample, 3 gyro normals, 3 bias steps, 3 attitude normals, from the
+    # counter-based stream written out here from its definition (sensors.py docstring)
+    z = _counter_normals_by_hand(5, 3, 100)
     sigma_g = sens.gyro_noise_density * DEG * math.sqrt(0.5 / 1e-3)
     np.testing.assert_allclose(a.gyro_white, sigma_g * z[:, 0:3], rtol=1e-12)
     np.testing.assert_allclose(a.attitude, sens.attitude_noise * DEG * z[:, 6:9], rtol=1e-12)
@@ -69,7 +69,31 @@ def test_draws_reproducible_per_run_and_documented_order():
     # independent of the run's own generator, run_rng = SeedSequence(seed, spawn_key=(run,))
     from mjftc.model.markov import run_rng
 
-    assert run_rng(5, 3).random() != sensor_rng(5, 3).random()
+    assert not np.allclose(run_rng(5, 3).standard_normal(9), z[0])
+
+
+def _counter_normals_by_hand(seed, run, samples):
+    """The documented stream with Python integers (mod 2^64) and math's functions."""
+    G, MASK = 0x9E3779B97F4A7C15, 2**64 - 1
+
+    def mix(v):
+        v = ((v ^ (v >> 30)) * 0xBF58476D1CE4E5B9) & MASK
+        v = ((v ^ (v >> 27)) * 0x94D049BB133111EB) & MASK
+        return v ^ (v >> 31)
+
+    key = mix((mix((seed + G) & MASK) + (run + 1) * G) & MASK)
+
+    def unif(i):
+        return ((mix((key + (i + 1) * G) & MASK) >> 11) + 0.5) * 2.0 ** -53
+
+    out = np.empty((samples, 9))
+    for k in range(samples):
+        for j in range(9):
+            c = 5 * k + j // 2
+            rad = math.sqrt(-2.0 * math.log(unif(2 * c)))
+            ang = 2.0 * math.pi * unif(2 * c + 1)
+            out[k, j] = rad * (math.cos(ang) if j % 2 == 0 else math.sin(ang))
+    return out
 
 
 def test_delay_hands_over_the_measurement_d_samples_before():

@@ -16,11 +16,16 @@ kind says where they are in y, its loop's ``imu_channels``); at sample k, Ts = 1
 - delay: the computer gets at t_k the measurement made at t_{k-d} (d = ``delay_samples``
   whole samples; the first one, y_0, until k = d). The delay applies to ideal sensors too.
 
-n_k, m_k, a_k are independent standard normal 3-vectors. **Draw order**: one generator per
-run, ``SeedSequence(seed, spawn_key=(run, 1))`` (beside the run's own, ``spawn_key=(run,)``,
-which draws the initial mode, x0, parameters and mode path: switching sensors on changes no
-mode path), and for each sample k = 0..K in turn the 9 normals n_k, m_k, a_k, as one array
-``standard_normal((K + 1, 3, 3))``.
+n_k, m_k, a_k are independent standard normal 3-vectors. **Draw order**: counter-based, so
+the compiled kernel draws inside its loop exactly what this module draws, whatever the
+chunking or worker count: normal j (0..8: n_k, then m_k, then a_k, each x, y, z) of sample k
+of run ``run`` is Box-Muller's ``(z0, z1)[j % 2]`` of the uniform pair (U(2c), U(2c + 1)),
+c = 5 k + j // 2, where U(i) = (splitmix64(key + (i + 1) G) >> 11 + 1/2) 2^-53 and
+key = splitmix64(splitmix64(seed + G) + (run + 1) G), G = 0x9E3779B97F4A7C15 (64-bit
+wrapping arithmetic; :func:`counter_normals`, and its numba twin in
+:mod:`mjftc.sim.kernel.rotor_helpers`). The run's own draws (``run_rng``: initial mode, x0,
+parameters, mode path) come from another generator, so switching sensors on changes no mode
+path (common random numbers between variants).
 
 Defaults: Bosch Sensortec BMI088 data sheet (BST-BMI088-DS001, rev. 1.3, gyroscope table):
 rate noise density 0.014 deg/s/sqrt(Hz) (typical; also stated by Bosch Sensortec's support in
@@ -42,7 +47,8 @@ from pydantic import Field, field_validator
 
 from ..components import Strict
 
-__all__ = ["Sensors", "ImuNoise", "imu_noise", "sensor_rng", "SensorStream"]
+__all__ = ["Sensors", "ImuNoise", "imu_noise", "imu_scales", "sensor_rng", "SensorDraws",
+           "counter_normals", "counter_key", "SensorStream"]
 
 #: BMI088 data sheet, gyroscope: rate noise density, deg/s/sqrt(Hz) (typical)
 BMI088_GYRO_NOISE_DENSITY = 0.014
@@ -81,20 +87,76 @@ class ImuNoise:
     attitude: np.ndarray
 
 
-def sensor_rng(seed: int, run: int) -> np.random.Generator:
-    """The sensors' generator of run ``run``: ``SeedSequence(seed, spawn_key=(run, 1))``."""
-    return np.random.default_rng(np.random.SeedSequence(int(seed), spawn_key=(int(run), 1)))
+_G = np.uint64(0x9E3779B97F4A7C15)
+_M1 = np.uint64(0xBF58476D1CE4E5B9)
+_M2 = np.uint64(0x94D049BB133111EB)
 
 
-def imu_noise(sensors: Sensors, rng: np.random.Generator, Ts: float, K: int) -> ImuNoise:
+def _splitmix(z: np.ndarray) -> np.ndarray:
+    """splitmix64's finaliser on uint64 arrays (wrapping)."""
+    z = (z ^ (z >> np.uint64(30))) * _M1
+    z = (z ^ (z >> np.uint64(27))) * _M2
+    return z ^ (z >> np.uint64(31))
+
+
+def counter_key(seed: int, run: int) -> np.uint64:
+    """The 64-bit key of run ``run``'s sensor draws (module docstring)."""
+    with np.errstate(over="ignore"):
+        s = np.array([int(seed) % 2**64], np.uint64)
+        k = _splitmix(_splitmix(s + _G) + np.uint64((int(run) + 1) % 2**64) * _G)
+    return k[0]
+
+
+def counter_normals(seed: int, run: int, samples: int) -> np.ndarray:
+    """The (samples, 9) standard normals of samples 0..samples-1 of run ``run``, in the
+    documented counter-based order (what the kernel draws at each sample)."""
+    key = counter_key(seed, run)
+    c = np.arange(5 * int(samples), dtype=np.uint64)
+    with np.errstate(over="ignore"):
+        u1 = _splitmix(key + (np.uint64(2) * c + np.uint64(1)) * _G)
+        u2 = _splitmix(key + (np.uint64(2) * c + np.uint64(2)) * _G)
+    scale = 2.0 ** -53
+    a = ((u1 >> np.uint64(11)).astype(np.float64) + 0.5) * scale
+    b = ((u2 >> np.uint64(11)).astype(np.float64) + 0.5) * scale
+    rad = np.sqrt(-2.0 * np.log(a))
+    ang = 2.0 * math.pi * b
+    z = np.empty((5 * int(samples), 2))
+    z[:, 0] = rad * np.cos(ang)
+    z[:, 1] = rad * np.sin(ang)
+    return z.reshape(int(samples), 10)[:, :9]
+
+
+@dataclass(frozen=True)
+class SensorDraws:
+    """Run ``run``'s counter-based sensor stream (module docstring)."""
+
+    seed: int
+    run: int
+
+    def normals(self, samples: int) -> np.ndarray:
+        return counter_normals(self.seed, self.run, samples)
+
+
+def sensor_rng(seed: int, run: int) -> SensorDraws:
+    """The sensors' draws of run ``run`` (counter-based, keyed by (seed, run))."""
+    return SensorDraws(int(seed), int(run))
+
+
+def imu_noise(sensors: Sensors, rng: SensorDraws, Ts: float, K: int) -> ImuNoise:
     """The errors of samples 0..K, drawn in the documented order."""
-    z = rng.standard_normal((K + 1, 3, 3))
-    deg = math.pi / 180.0
-    sigma_g = sensors.gyro_noise_density * deg * math.sqrt(0.5 / Ts)
-    steps = sensors.gyro_bias_walk * deg * math.sqrt(Ts) * z[:, 1]
+    z = rng.normals(K + 1).reshape(K + 1, 3, 3)
+    s = imu_scales(sensors, Ts)
+    steps = s[1] * z[:, 1]
     bias = np.zeros((K + 1, 3))
     bias[1:] = np.cumsum(steps[:-1], axis=0)
-    return ImuNoise(sigma_g * z[:, 0], bias, sensors.attitude_noise * deg * z[:, 2])
+    return ImuNoise(s[0] * z[:, 0], bias, s[2] * z[:, 2])
+
+
+def imu_scales(sensors: Sensors, Ts: float) -> tuple[float, float, float]:
+    """(sigma_g rad/s, K sqrt(Ts) rad/s, sigma_a rad): what multiplies n_k, m_k, a_k."""
+    deg = math.pi / 180.0
+    return (sensors.gyro_noise_density * deg * math.sqrt(0.5 / Ts),
+            sensors.gyro_bias_walk * deg * math.sqrt(Ts), sensors.attitude_noise * deg)
 
 
 class SensorStream:

@@ -104,8 +104,11 @@ class Problem:
         run this problem (a plant kind without kernel code, non-ideal sensors, mode
         information other than known), or None when the compiled kernel can."""
         sc = self.scenario
-        if not PLANTS.get(sc.plant.kind).kernel:
+        plant = PLANTS.get(sc.plant.kind)
+        if not plant.kernel:
             return f"plant kind '{sc.plant.kind}' has no kernel code"
+        if getattr(plant, "kernel_template", None) is not None:
+            return None  # its own kernel runs its sensors and mode information
         if sc.sensors.model != "ideal" or sc.sensors.delay_samples:
             return "the kernel has ideal sensors only ([sensors])"
         if sc.mode_information.kind != "known":

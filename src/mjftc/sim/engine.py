@@ -110,6 +110,8 @@ def structure(problem: Problem, observer=None, specialize: bool | None = None
     kinds = [entry_kinds(M) for M in (sysm.A, sysm.B, sysm.F, sysm.C, Kg, Phi, Gu, Ge,
                                       so.A21, so.A22, so.F2, so.B2pinv)]
     spec = specialize_default() if specialize is None else bool(specialize)
+    if own_template(problem):
+        spec = False  # a scalar template: no entry kinds to specialise on
     st = Structure.of(
         n=sysm.n, m=sysm.m, r=sysm.r, p=sysm.C.shape[1], kk=so.k,
         nsig_f=s.channels["f"].stop - s.channels["f"].start,
@@ -117,6 +119,14 @@ def structure(problem: Problem, observer=None, specialize: bool | None = None
         laws=kernel_laws(problem.controller.name), observer=problem.scenario.observer.law,
         plant=problem.scenario.plant.kind)
     return st, kinds
+
+
+def own_template(problem: Problem) -> bool:
+    """Whether the plant kind brings its own kernel template (the rotor vehicle's,
+    :mod:`.kernel.template_rotors`; :func:`.rotor_engine.simulate_rotors` runs it)."""
+    from ..model.plants import PLANTS
+
+    return getattr(PLANTS.get(problem.scenario.plant.kind), "kernel_template", None) is not None
 
 
 def kernel_laws(law: str) -> tuple[str, ...]:
@@ -301,6 +311,10 @@ def simulate_problem(
         from .kernel.background import wait_for
 
         wait_for(st)  # a background compile of it is running: load its result
+    if own_template(problem):
+        from .rotor_engine import simulate_rotors
+
+        return simulate_rotors(problem, st, kernel_for(st), seed, idx, record_every, paths)
     kernel_for(st)(*KernelArgs(
         A=sysm.A, B=sysm.B, F=sysm.F, C=sysm.C, Phi=Phi, Gu=Gu, Ge=Ge, K=Kg,
         zeta=float(g.zeta), law=st.laws.index(ctrl.name), A21=so.A21, A22=so.A22,

@@ -247,8 +247,12 @@ class QuadrotorRotors(Plant):
     name = "quadrotor-rotors"
     Params = RotorsSection
     summary = ("nonlinear quadrotor, four rotors (PX4 SIH via RotorPy), per-rotor "
-               "effectiveness modes, motor lag, speed limits; numpy loop only")
-    kernel = False
+               "effectiveness modes, motor lag, speed limits")
+    kernel = True
+    #: its own kernel template and helpers (sim/kernel/): a scalar loop per run with the
+    #: nonlinear vehicle, the allocator, the sensors and the believed mode
+    kernel_template = "template_rotors.py"
+    kernel_helpers = ("rotor_helpers.py",)
 
     @classmethod
     def vehicle(cls, params, n_modes: int) -> RotorVehicle:

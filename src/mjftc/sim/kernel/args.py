@@ -106,3 +106,102 @@ class KernelArgs:
 
 #: the kernel's parameters, in order
 ARG_NAMES: tuple[str, ...] = tuple(f.name for f in dataclasses.fields(KernelArgs))
+
+
+@dataclass(frozen=True)
+class RotorKernelArgs:
+    """Everything one call of the rotor vehicle's kernel (:mod:`.template_rotors`) reads and
+    writes. The flight computer's matrices are indexed by the *believed* mode, the vehicle's
+    effectiveness by the true one."""
+
+    # the flight computer: design-model C, observer (26)/(28), controller (29), (34)-(35)
+    C: np.ndarray  # (N, p, n)
+    Phi: np.ndarray  # (N, n+r, n+r)
+    Gu: np.ndarray  # (N, n+r, m)
+    Ge: np.ndarray  # (N, n+r, p)
+    K: np.ndarray  # (N, r, p)
+    zeta: float
+    law: int
+    A21: np.ndarray
+    A22: np.ndarray
+    B2pinv: np.ndarray
+    F2: np.ndarray
+    xd: np.ndarray
+    cvals: np.ndarray
+    # signals, as KernelArgs
+    code: np.ndarray
+    consts: np.ndarray
+    starts: np.ndarray
+    cstarts: np.ndarray
+    g0: int
+    g1: int
+    f0: int
+    f1: int
+    params: np.ndarray
+    per_run_signals: bool
+    tab_g: np.ndarray
+    tab_f: np.ndarray
+    tab_gl: np.ndarray
+    tab_fl: np.ndarray
+    brk: np.ndarray
+    # the chain's mode paths and the believed ones (mode_information), ragged as KernelArgs
+    path_t: np.ndarray
+    path_m: np.ndarray
+    path_off: np.ndarray
+    bpath_t: np.ndarray
+    bpath_m: np.ndarray
+    bpath_off: np.ndarray
+    # the vehicle (model/plants/rotors.py): effectiveness per mode (N, 4), rotor positions
+    # (4, 2) m, spins (4,), k_F, k_M, J (3,) kg m^2, tau_m s, speed limits rad/s, the healthy
+    # allocator M^-1 (4, 4), hover thrust m g (N) and speed (rad/s)
+    eff: np.ndarray
+    pos: np.ndarray
+    spins: np.ndarray
+    kF: float
+    kM: float
+    J: np.ndarray
+    tau_m: float
+    w_min: float
+    w_max: float
+    Minv: np.ndarray
+    thrust: float
+    w_hover: float
+    # sensors (model/sensors.py): imu on, the scales of n_k, m_k, a_k (imu_scales), the delay
+    # in samples; the counter-based draws are keyed by (seed, run index) (runs: (R,) int64)
+    imu: bool
+    sig_g: float
+    walk: float
+    sig_a: float
+    dly: int
+    seed: int
+    runs: np.ndarray
+    # initial conditions (n, R), (n, R), (r, R)
+    x0: np.ndarray
+    xhat0: np.ndarray
+    ghat0: np.ndarray
+    Ts: float
+    nsteps: int
+    S: int
+    rec_every: int
+    bound: float
+    # outputs: o_x has the plant state (n + 4: angles, rates, rotor speeds); o_bel the
+    # believed mode, o_cmd the rotor speed commands, o_sat 1 where the allocator clipped
+    o_mode: np.ndarray
+    o_x: np.ndarray
+    o_xhat: np.ndarray
+    o_g: np.ndarray
+    o_ghat: np.ndarray
+    o_u: np.ndarray
+    o_bel: np.ndarray
+    o_cmd: np.ndarray
+    o_sat: np.ndarray
+    status: np.ndarray
+    div_step: np.ndarray
+    div_state: np.ndarray
+
+    def values(self) -> tuple:
+        return tuple(getattr(self, f) for f in ROTOR_ARG_NAMES)
+
+
+#: the rotor kernel's parameters, in order
+ROTOR_ARG_NAMES: tuple[str, ...] = tuple(f.name for f in dataclasses.fields(RotorKernelArgs))
