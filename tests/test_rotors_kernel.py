@@ -109,3 +109,35 @@ def test_believed_mode_is_the_chain_delay_late_and_unknown_never_switches():
                   simulation={"horizon": 0.6})
     res = simulate_problem(pb, seed=1, runs=[0], paths=[PATH], engine="kernel")
     assert np.all(res.plant["believed"] == 0) and res.mode[0].max() == 3
+
+
+def test_vectorisable_sincos_and_draws_equal_libm_and_numpy():
+    """The lane kernel's sin/cos (plain arithmetic, rotor_helpers._sincos) within 2 ulp of
+    numpy's over [-20, 20] rad, and its Box-Muller pair (_normal_pair: _slog, _sincos)
+    equal to numpy's counter_normals to 1e-14."""
+    import numba
+
+    from mjftc.sim.kernel.rotor_helpers import _key, _normal_pair, _sincos
+
+    @numba.njit
+    def both(xs):
+        out = np.empty((2, xs.size))
+        for i in range(xs.size):
+            out[0, i], out[1, i] = _sincos(xs[i])
+        return out
+
+    xs = np.concatenate([np.linspace(-20.0, 20.0, 40001), [0.0, 1e-300, math.pi / 4,
+                                                             math.pi / 2, math.pi]])
+    sc = both(xs)
+    np.testing.assert_allclose(sc[0], np.sin(xs), rtol=0, atol=2.3e-16)
+    np.testing.assert_allclose(sc[1], np.cos(xs), rtol=0, atol=2.3e-16)
+
+    @numba.njit
+    def pairs(key, count):
+        out = np.empty(2 * count)
+        for c in range(count):
+            out[2 * c], out[2 * c + 1] = _normal_pair(key, np.uint64(c))
+        return out
+
+    got = pairs(np.uint64(_key(9, 4)), 50).reshape(10, 10)[:, :9]
+    np.testing.assert_allclose(got, counter_normals(9, 4, 10), rtol=1e-14, atol=1e-14)

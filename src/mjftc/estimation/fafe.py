@@ -175,6 +175,24 @@ class FAFEObserver(ObserverLaw):
             e(f"{ctx.w('GH', i)} = e_{i} + zeta * s_{i}", ind)
 
     @staticmethod
+    def emit_correct_measured(e, ind, ctx, y) -> None:
+        """Kernel lines of :meth:`correct` for one lane from what the computer measured
+        (``y(a)``: the expression of output a; sensors with noise and delay, the rotor
+        vehicle's kernel), the lane's xh_j in registers: e_y = y - C_i xhat."""
+        st = ctx.st
+        n, r, p = st.n, st.r, st.p
+        for a in range(p):
+            ctx.sum(e, ind, "cx", "0.0", [ctx.term("C", a, j, f"xh_{j}") for j in range(n)])
+            e(f"ey_{a} = {y(a)} - cx", ind)
+            e(f"{ctx.w('EY', a)} = ey_{a}", ind)
+        for i in range(r):
+            ctx.sum(e, ind, f"s_{i}", "0.0", [ctx.term("K", i, j, f"ey_{j}") for j in range(p)])
+            e(f"e_{i} = {ctx.w('ETAH', i)}", ind)
+            e(f"e_{i} = e_{i} - zeta * s_{i} if kz else e_{i}", ind)
+            e(f"{ctx.w('ETAH', i)} = e_{i}", ind)
+            e(f"{ctx.w('GH', i)} = e_{i} + zeta * s_{i}", ind)
+
+    @staticmethod
     def emit_predict(e, ctx) -> None:
         """Kernel lane loop of :meth:`predict`."""
         st = ctx.st

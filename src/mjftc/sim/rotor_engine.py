@@ -49,7 +49,7 @@ def simulate_rotors(problem, st, kernel, seed: int, idx: np.ndarray, record_ever
     sig_g, walk, sig_a = imu_scales(sens, Ts)
     ctrl = problem.controller
     kernel(*RotorKernelArgs(
-        C=sysm.C, Phi=Phi, Gu=Gu, Ge=Ge, K=Kg, zeta=float(g.zeta),
+        A=sysm.A, B=sysm.B, F=sysm.F, C=sysm.C, Phi=Phi, Gu=Gu, Ge=Ge, K=Kg, zeta=float(g.zeta),
         law=st.laws.index(ctrl.name), A21=so.A21, A22=so.A22, B2pinv=so.B2pinv, F2=so.F2,
         xd=ctrl.xd, cvals=np.ascontiguousarray(ctrl.kernel_values()),
         code=s.code, consts=s.consts, starts=s.starts, cstarts=s.cstarts,

@@ -114,7 +114,11 @@ class RotorKernelArgs:
     writes. The flight computer's matrices are indexed by the *believed* mode, the vehicle's
     effectiveness by the true one."""
 
-    # the flight computer: design-model C, observer (26)/(28), controller (29), (34)-(35)
+    # the flight computer: the design model (13) (A, B, F only fill the lane copies the
+    # linear kernel's loader writes), observer (26)/(28), controller (29), (34)-(35)
+    A: np.ndarray  # (N, n, n)
+    B: np.ndarray  # (N, n, m)
+    F: np.ndarray  # (N, n, r)
     C: np.ndarray  # (N, p, n)
     Phi: np.ndarray  # (N, n+r, n+r)
     Gu: np.ndarray  # (N, n+r, m)

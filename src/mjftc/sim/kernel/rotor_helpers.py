@@ -13,7 +13,7 @@ import math
 import numba
 import numpy as np
 
-from .lanes import _opts
+from .lanes import _opts, _slog
 
 _G = np.uint64(0x9E3779B97F4A7C15)
 _M1 = np.uint64(0xBF58476D1CE4E5B9)
@@ -108,3 +108,87 @@ def _allocate(thrust, v, Minv, kF, w_min, w_max, cmd):
         cmd[i] = min(max(w, w_min), w_max)
         sat = sat or (t < lo) or (t > hi)
     return sat
+
+
+# ---------------------------------------------------------------- vectorisable lane versions
+# (plain IEEE arithmetic, no libm call, so LLVM vectorises the lane loops that use them; the
+# same habit as lanes._slog/_sexp)
+_TWO_OVER_PI = 0.63661977236758134308
+_PIO2_1 = 1.57079632673412561417e+00  # first 33 bits of pi/2 (fdlibm)
+_PIO2_1T = 6.07710050650619224932e-11  # pi/2 - _PIO2_1
+_PIO2_2 = 6.07710050630396597660e-11
+_PIO2_2T = 2.02226624879595063154e-21
+_ROUND = 6755399441055744.0
+
+
+@numba.njit(inline="always", **_opts)
+def _sincos(x):
+    """(sin x, cos x) for |x| < 1e6: k = round(2 x / pi) by the 1.5 2^52 trick, a three-part
+    Cody-Waite reduction to |r| <= pi/4, Taylor polynomials to r^17 / r^18 (truncation below
+    1e-19), the quadrant by selects (within 2 ulp of libm's, tested)."""
+    t = x * _TWO_OVER_PI + _ROUND
+    kf = t - _ROUND
+    r = ((x - kf * _PIO2_1) - kf * _PIO2_2) - kf * _PIO2_2T
+    z = r * r
+    s = 1.0 / 355687428096000.0
+    s = -1.0 / 1307674368000.0 + z * s
+    s = 1.0 / 6227020800.0 + z * s
+    s = -1.0 / 39916800.0 + z * s
+    s = 1.0 / 362880.0 + z * s
+    s = -1.0 / 5040.0 + z * s
+    s = 1.0 / 120.0 + z * s
+    s = -1.0 / 6.0 + z * s
+    sn = r + r * z * s
+    c = 1.0 / 6402373705728000.0
+    c = -1.0 / 20922789888000.0 + z * c
+    c = 1.0 / 87178291200.0 + z * c
+    c = -1.0 / 479001600.0 + z * c
+    c = 1.0 / 3628800.0 + z * c
+    c = -1.0 / 40320.0 + z * c
+    c = 1.0 / 720.0 + z * c
+    c = -1.0 / 24.0 + z * c
+    c = 0.5 + z * c
+    cs = 1.0 - z * c
+    q = int(kf) & 3
+    sa = sn if q == 0 else (cs if q == 1 else (-sn if q == 2 else -cs))
+    ca = cs if q == 0 else (-sn if q == 1 else (-cs if q == 2 else sn))
+    return sa, ca
+
+
+@numba.njit(inline="always", **_opts)
+def _normal_pair(key, c):
+    """Box-Muller's pair of counter c (the stream of :func:`_normals9`), vectorisable."""
+    a = _splitmix(key + (_TWO * c + _ONE) * _G)
+    b = _splitmix(key + (_TWO * c + _TWO) * _G)
+    # the top 53 bits fit an int64: a signed conversion (one vector instruction), exact
+    ua = (float(np.int64(a >> _S11)) + 0.5) * _SCALE
+    ub = (float(np.int64(b >> _S11)) + 0.5) * _SCALE
+    rad = math.sqrt(-2.0 * _slog(ua))
+    s, co = _sincos(_TWO_PI * ub)
+    return rad * co, rad * s
+
+
+@numba.njit(inline="always", **_opts)
+def _rhs_lane(phi, th, p, q, r, w0, w1, w2, w3, c0, c1, c2, c3, g0, g1, g2, kt0, kt1, kt2, kt3,
+              dm0, dm1, dm2, dm3, geo):
+    """:func:`_rotor_rhs` of one lane on scalars, the trigonometry by :func:`_sincos`
+    (tan = sin / cos): the ten derivatives (angles, rates, rotor speeds). kt_i = k_F e_i,
+    dm_i = k_M e_i; geo = (x_1..x_4, y_1..y_4, s_1..s_4, Ix, Iy, Iz, tau_m). At most 30
+    arguments: CPython passes more as one tuple, which numba cannot inline."""
+    sph, cph = _sincos(phi)
+    sth, cth = _sincos(th)
+    qr = q * sph + r * cph
+    t0 = kt0 * w0 * w0
+    t1 = kt1 * w1 * w1
+    t2 = kt2 * w2 * w2
+    t3 = kt3 * w3 * w3
+    tx = ((geo[4] * t0 + geo[5] * t1) + geo[6] * t2) + geo[7] * t3
+    ty = ((geo[0] * t0 + geo[1] * t1) + geo[2] * t2) + geo[3] * t3
+    tz = (((geo[8] * (dm0 * w0 * w0) + geo[9] * (dm1 * w1 * w1))
+           + geo[10] * (dm2 * w2 * w2)) + geo[11] * (dm3 * w3 * w3))
+    J0, J1, J2, tau_m = geo[12], geo[13], geo[14], geo[15]
+    return (p + qr * (sth / cth), q * cph - r * sph, qr / cth,
+            ((tx + g0) - q * r * (J2 - J1)) / J0,
+            ((-ty + g1) - p * r * (J0 - J2)) / J1,
+            ((tz + g2) - p * q * (J1 - J0)) / J2,
+            (c0 - w0) / tau_m, (c1 - w1) / tau_m, (c2 - w2) / tau_m, (c3 - w3) / tau_m)

@@ -17,7 +17,7 @@ for the packaged kinds, all linear per mode).
 from __future__ import annotations
 
 __all__ = ["MATS", "shape", "rows", "Ctx", "Emit", "hoist", "measure", "control", "observer",
-           "plant", "diverge", "control_scalar"]
+           "plant", "diverge"]
 
 #: the per-mode matrices the kernel reads, in the order of their entry kinds
 MATS = ("A", "B", "F", "C", "K", "Phi", "Gu", "Ge", "A21", "A22", "F2", "B2")
@@ -205,32 +205,6 @@ def control(st, w, ml) -> Emit:
                  [_term(st, ml, "B2", c, a, f"ad_{a}") for a in range(kk)])
             e(f"{_w(w, 'U', c)} = su", 2)
             e(f"{_w(w, 'UF', c)} = su + fk_{c}", 2)
-    return e
-
-
-def control_scalar(st) -> Emit:
-    """The control laws' code for a scalar kernel of one run (:mod:`.template_rotors`): per
-    distinct law code a branch that loads its per-axis values, forms z1 = xhat1 - x_d and
-    z1' = xhat2 and leaves each axis' desired acceleration in ``ades[a]``."""
-    kk = st.kk
-    groups: dict[str, list[int]] = {}
-    for idx, law in enumerate(_law_classes(st)):
-        groups.setdefault(law.code_id(), []).append(idx)
-    e = Emit()
-    for g, (_, idxs) in enumerate(groups.items()):
-        law = _law_classes(st)[idxs[0]]
-        cond = " or ".join(f"law == {i}" for i in idxs)
-        e(("if " if g == 0 else "elif ") + cond + ":")
-        for j, nm in enumerate(law.kernel_names):
-            for a in range(kk):
-                e(f"v_{nm}_{a} = cvals[{j}, {a}]", 1)
-        for a in range(kk):
-            e(f"z1_{a} = xh[{a}] - xd[{a}]", 1)
-            e(f"z1d_{a} = xh[{kk + a}]", 1)
-        for a in range(kk):
-            for ln in law.emit(a, lambda nm, a=a: f"v_{nm}_{a}"):
-                e(ln, 1)
-            e(f"ades[{a}] = ad_{a}", 1)
     return e
 
 

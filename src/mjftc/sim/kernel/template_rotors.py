@@ -1,27 +1,31 @@
 # ruff: noqa: F401, F821, F841
 """Template of the closed-loop kernel of the rotor vehicle (``kind = "quadrotor-rotors"``);
-:mod:`mjftc.sim.kernel.codegen` completes it (the controller laws' code, the header).
+:mod:`mjftc.sim.kernel.codegen` completes it (:func:`~.codegen._rotor_kernel_source`).
 
-Text, never imported, like :mod:`.template` (the linear plants' kernel, unchanged by this
-one: a plant kind with its own template is its own structure). One run per iteration of a
-``prange`` loop, scalar: the vehicle's state is small and its right-hand side is
-trigonometric (no vector math library), so lanes would buy little here.
+Text, never imported, like :mod:`.template` (the linear kinds' kernel, which this one leaves
+unchanged: a plant kind with its own template is its own structure). The same layout:
+blocks of ``LANES`` runs, every per-lane quantity a row of the work array ``W`` (the linear
+kernel's rows and the vehicle's, :func:`~.codegen.rotor_rows`), the flight computer's
+matrices lane-major in ``ML`` for the mode the lane's computer *believes* (reloaded when the
+believed mode changes), the vehicle's rotor effectiveness for its *true* mode. The hot
+parts are single loops over the lanes with no library call (trigonometry, logarithm and
+square roots by plain arithmetic, :mod:`.rotor_helpers`, :mod:`.lanes`), so they vectorise.
 
 One control interval [t_k, t_k + Ts], as :func:`mjftc.sim.reference.reference_run` runs it:
 
-1. the true mode r(t_k) and the believed one b_k (the ``[mode_information]`` path, made
-   before the kernel: :func:`mjftc.model.mode_information.believed_path`);
-2. y = C x(t_k) (angles and rates), then the sensors (``imu``): gyro white noise, bias
-   random walk, attitude noise from the counter-based draws of (seed, run, k)
-   (:mod:`.rotor_helpers`), then the delay of ``dly`` whole samples;
-3. FAFE correct with b_k's matrices, the control law (eqs. (34)-(35) with b_k's B_i^+), the
-   observer's prediction with b_k's Phi, Gu, Ge;
+1. each lane's true mode r(t_k) and believed mode b_k (the ``[mode_information]`` path made
+   before the kernel, :func:`mjftc.model.mode_information.believed_path`);
+2. y = C x(t_k), then the sensors (``imu``): gyro white noise, bias random walk, attitude
+   noise from the counter-based draws of (seed, run, k) (:mod:`.rotor_helpers`,
+   :mod:`mjftc.model.sensors`), then the delay of ``dly`` whole samples;
+3. the observer's correction with b_k's matrices, the control law (eqs. (34)-(35), b_k's
+   B_i^+), the observer's prediction (the components' code);
 4. the allocator: [m g; u + f_bar] -> rotor speed commands, clipped (saturation flag), held;
-5. the vehicle by RK4, ``S`` steps per segment, the interval cut at the true mode's switches
-   and at signal breaks; rotor i's thrust and drag scaled by its effectiveness in the true
-   mode.
+5. the vehicle by RK4, ``S`` steps per segment, each lane's interval cut at its true mode's
+   switches and at signal breaks; rotor i's thrust and drag scaled by its effectiveness in
+   the true mode.
 
-The parameters of ``run_kernel`` and ``_run`` are the fields of
+The parameters of ``run_kernel`` and ``_block`` are the fields of
 :class:`mjftc.sim.kernel.args.RotorKernelArgs`, in order.
 """
 
@@ -32,268 +36,415 @@ import numpy as np
 from numba import prange
 
 from mjftc.model.signals import STACK
-from mjftc.sim.kernel.lanes import _TINY, _eval_signals, _opts, _spow
-from mjftc.sim.kernel.rotor_helpers import _allocate, _key, _normals9, _rotor_rhs
+from mjftc.sim.kernel.lanes import (
+    _TINY,
+    LANES,
+    _eval_signals,
+    _load_lane,
+    _opts,
+    _slog,
+    _spow,
+)
+from mjftc.sim.kernel.rotor_helpers import _key, _normal_pair, _rhs_lane
 
 #@HEADER
 
 
 @numba.njit(**_opts)
-def _run(
-    rr,
+def _block(
+    b,
     #@PARAMS
 ):
-    """Run rr of the batch, every control step."""
+    """Block b of the batch: lanes b L .. b L + L - 1, every control step."""
+    n = A.shape[1]
+    m = B.shape[2]
+    r = F.shape[2]
     p = C.shape[1]
-    n = C.shape[2]
-    m = Gu.shape[2]
-    r = K.shape[1]
     kk = A21.shape[1]
     nz = n + r
-    NP = n + 4
+    R = x0.shape[1]
+    L = LANES
     nsig_g = g1 - g0
     nsig_f = f1 - f0
+    lo = b * L
+    nv = min(L, R - lo)  # lanes holding runs; the others repeat run R - 1, never stored
+    nl = L
+    #@HOIST
     stack = np.empty(STACK)
+    W = np.zeros(NROWS * L)
+    W2 = W.reshape((NROWS, L))
+    x = W2[O_X:O_X + n]
+    xh = W2[O_XH:O_XH + n]
+    gh = W2[O_GH:O_GH + r]
+    etah = W2[O_ETAH:O_ETAH + r]
+    u = W2[O_U:O_U + m]
+    fk = W2[O_FK:O_FK + m]
+    gk = W2[O_GK:O_GK + r]
+    tc = W2[O_TC]
+    te = W2[O_TE]
+    h = W2[O_H]
+    nxt = W2[O_NXT]
+    rx = W2[O_RX:O_RX + 4]
+    cmd = W2[O_CMD:O_CMD + 4]
+    ym = W2[O_YM:O_YM + p]
+    bias = W2[O_BIAS:O_BIAS + 3]
+    satf = W2[O_SATF]
+    effl = W2[O_EFF:O_EFF + 4]
+    ybuf = np.zeros((dly + 1, p, L))
+    nrm = np.zeros((10, L))
+    kst = np.zeros((4, n + 4, L))
+    gst = np.zeros((S, 3, max(r, 3), L))
+    Ctl = np.zeros((p, n, L))
+    keys = np.empty(L, np.uint64)
+    mode = np.empty(L, np.int64)
+    ptr = np.empty(L, np.int64)
+    pend = np.empty(L, np.int64)
+    bmode = np.empty(L, np.int64)
+    bptr = np.empty(L, np.int64)
+    bend = np.empty(L, np.int64)
+    alive = np.ones(L, np.bool_)
+    okv = np.empty(L, np.bool_)
+    ib = 0
     sg = np.empty((1, max(nsig_g, 1)))
     sf3 = np.empty((3, max(nsig_f, 1)))
-    x = np.empty(NP)
-    xs = np.empty(NP)
-    kst = np.empty((4, NP))
-    gst = np.zeros((3, max(r, 1)))
-    xh = np.empty(n)
-    eta = np.empty(r)
-    for i in range(n):
-        x[i] = x0[i, rr]
-        xh[i] = xhat0[i, rr]
-    for i in range(4):
-        x[n + i] = w_hover
-    for i in range(r):
-        eta[i] = ghat0[i, rr]
-    y = np.empty(p)
-    ey = np.empty(p)
-    gh = np.empty(r)
-    sv = np.empty(r)
-    u = np.zeros(m)
-    uf = np.empty(m)
-    fk = np.zeros(m)
-    gk = np.zeros(r)
-    z = np.empty(nz)
-    ades = np.empty(kk)
-    cmd = np.empty(4)
-    ybuf = np.zeros((dly + 1, p))
-    nrm = np.empty(10)
-    bias = np.zeros(3)
-    key = _key(seed, runs[rr])
-    prm = params[:, rr]
-    ptr = path_off[rr] + 1
-    pend = path_off[rr + 1]
-    mode = path_m[path_off[rr]]
-    bptr = bpath_off[rr] + 1
-    bend = bpath_off[rr + 1]
-    bmode = bpath_m[bpath_off[rr]]
-    status[rr] = 0
-    div_step[rr] = -1
-    div_state[rr] = -1
-    ib = 0
+    ML = np.zeros(NML * L)
+    Al = ML[M_A * L:(M_A + n * n) * L].reshape((n, n, L))
+    Bl = ML[M_B * L:(M_B + n * m) * L].reshape((n, m, L))
+    Fl = ML[M_F * L:(M_F + n * r) * L].reshape((n, r, L))
+    Cl = ML[M_C * L:(M_C + p * n) * L].reshape((p, n, L))
+    Kl = ML[M_K * L:(M_K + r * p) * L].reshape((r, p, L))
+    Phl = ML[M_PHI * L:(M_PHI + nz * nz) * L].reshape((nz, nz, L))
+    Gul = ML[M_GU * L:(M_GU + nz * m) * L].reshape((nz, m, L))
+    Gel = ML[M_GE * L:(M_GE + nz * p) * L].reshape((nz, p, L))
+    A21l = ML[M_A21 * L:(M_A21 + kk * kk) * L].reshape((kk, kk, L))
+    A22l = ML[M_A22 * L:(M_A22 + kk * kk) * L].reshape((kk, kk, L))
+    F2l = ML[M_F2 * L:(M_F2 + kk * r) * L].reshape((kk, r, L))
+    B2l = ML[M_B2 * L:(M_B2 + m * kk) * L].reshape((m, kk, L))
+    # the vehicle's numbers, hoisted (positions, spins, inertia)
+    geo = (pos[0, 0], pos[1, 0], pos[2, 0], pos[3, 0], pos[0, 1], pos[1, 1], pos[2, 1],
+           pos[3, 1], spins[0], spins[1], spins[2], spins[3], J[0], J[1], J[2], tau_m)
+    tlo = kF * w_min * w_min
+    thi = kF * w_max * w_max
+    for q in range(nl):
+        rr = min(lo + q, R - 1)
+        for i in range(n):
+            x[i, q] = x0[i, rr]
+            xh[i, q] = xhat0[i, rr]
+        for i in range(4):
+            rx[i, q] = w_hover
+        for i in range(r):
+            etah[i, q] = ghat0[i, rr]
+        keys[q] = _key(seed, runs[rr])
+        mode[q] = path_m[path_off[rr]]
+        ptr[q] = path_off[rr] + 1
+        pend[q] = path_off[rr + 1]
+        bmode[q] = bpath_m[bpath_off[rr]]
+        bptr[q] = bpath_off[rr] + 1
+        bend[q] = bpath_off[rr + 1]
+        _load_lane(q, bmode[q], A, B, F, C, K, Phi, Gu, Ge, A21, A22, F2, B2pinv,
+                   Al, Bl, Fl, Cl, Kl, Phl, Gul, Gel, A21l, A22l, F2l, B2l)
+        for i in range(4):
+            effl[i, q] = eff[mode[q], i]
+        for a in range(p):
+            for j in range(n):
+                Ctl[a, j, q] = C[mode[q], a, j]
+    for q in range(nv):
+        status[lo + q] = 0
+        div_step[lo + q] = -1
+        div_state[lo + q] = -1
+    ndead = 0
     rec = 0
-    nrec = o_x.shape[0]
     for k in range(nsteps + 1):
         t = k * Ts
         # ---- signals: g(t_k) for the record; f averaged over the coming interval (Simpson)
         if per_run_signals:
-            _eval_signals(code, consts, starts, cstarts, g0, g1, t, prm, sg, 0, stack)
-            _eval_signals(code, consts, starts, cstarts, f0, f1, t, prm, sf3, 0, stack)
-            _eval_signals(code, consts, starts, cstarts, f0, f1, t + 0.5 * Ts, prm, sf3, 1,
-                          stack)
-            _eval_signals(code, consts, starts, cstarts, f0, f1, t + Ts, prm, sf3, 2, stack,
-                          True)
-            for c in range(nsig_g):
-                gk[c] = sg[0, c]
-            for c in range(nsig_f):
-                fk[c] = (sf3[0, c] + 4.0 * sf3[1, c] + sf3[2, c]) / 6.0
+            for q in range(nl):
+                prm = params[:, min(lo + q, R - 1)]
+                _eval_signals(code, consts, starts, cstarts, g0, g1, t, prm, sg, 0, stack)
+                _eval_signals(code, consts, starts, cstarts, f0, f1, t, prm, sf3, 0, stack)
+                _eval_signals(code, consts, starts, cstarts, f0, f1, t + 0.5 * Ts, prm,
+                              sf3, 1, stack)
+                _eval_signals(code, consts, starts, cstarts, f0, f1, t + Ts, prm, sf3, 2,
+                              stack, True)
+                for c in range(nsig_g):
+                    gk[c, q] = sg[0, c]
+                for c in range(nsig_f):
+                    fk[c, q] = (sf3[0, c] + 4.0 * sf3[1, c] + sf3[2, c]) / 6.0
         else:
             base = 2 * S * k
             for c in range(nsig_g):
-                gk[c] = tab_g[base, c]
+                v = tab_g[base, c]
+                for q in range(nl):
+                    gk[c, q] = v
             for c in range(nsig_f):
-                fk[c] = (tab_f[base, c] + 4.0 * tab_f[base + S, c]
-                         + tab_fl[base + 2 * S, c]) / 6.0
-        # ---- 1. the true and the believed mode at t_k (right-continuous paths)
-        while ptr < pend and path_t[ptr] <= t:
-            mode = path_m[ptr]
-            ptr += 1
-        while bptr < bend and bpath_t[bptr] <= t:
-            bmode = bpath_m[bptr]
-            bptr += 1
-        b = bmode
-        # ---- 2. measurement, sensors, delay
-        for a in range(p):
-            v = 0.0
-            for j in range(n):
-                v += C[mode, a, j] * x[j]
-            y[a] = v
+                v = (tab_f[base, c] + 4.0 * tab_f[base + S, c]
+                     + tab_fl[base + 2 * S, c]) / 6.0
+                for q in range(nl):
+                    fk[c, q] = v
+        # ---- 1. the true and the believed mode at t_k (right-continuous paths; rare
+        # switches: a vectorised count, then a branch per lane only if some lane has one)
+        nsw = 0
+        for q in range(nl):
+            nsw += 1 if (ptr[q] < pend[q] and path_t[ptr[q]] <= t) else 0
+            nsw += 1 if (bptr[q] < bend[q] and bpath_t[bptr[q]] <= t) else 0
+        for q in range(nl if nsw else 0):
+            md = mode[q]
+            while ptr[q] < pend[q] and path_t[ptr[q]] <= t:
+                mode[q] = path_m[ptr[q]]
+                ptr[q] += 1
+            if mode[q] != md:
+                for i in range(4):
+                    effl[i, q] = eff[mode[q], i]
+                for a in range(p):
+                    for j in range(n):
+                        Ctl[a, j, q] = C[mode[q], a, j]
+            bm = bmode[q]
+            while bptr[q] < bend[q] and bpath_t[bptr[q]] <= t:
+                bmode[q] = bpath_m[bptr[q]]
+                bptr[q] += 1
+            if bmode[q] != bm:
+                _load_lane(q, bmode[q], A, B, F, C, K, Phi, Gu, Ge, A21, A22, F2, B2pinv,
+                           Al, Bl, Fl, Cl, Kl, Phl, Gul, Gel, A21l, A22l, F2l, B2l)
+        # ---- 2. y = C x(t_k) (the true mode's C), the sensors, the delay
+        #@MEASURE
         if imu:
-            _normals9(key, k, nrm)
+            # the ten normals of sample k per lane (one loop per Box-Muller pair), then
+            # gyro = rate + (sigma_g n + b_k), b_{k+1} = b_k + K sqrt(Ts) m, angle + sigma_a a
+            for j in range(5):
+                cj = np.uint64(5 * k + j)
+                for q in range(nl):
+                    za, zb = _normal_pair(keys[q], cj)
+                    nrm[2 * j, q] = za
+                    nrm[2 * j + 1, q] = zb
             for c in range(3):
-                y[3 + c] = y[3 + c] + (sig_g * nrm[c] + bias[c])
-                y[c] = y[c] + sig_a * nrm[6 + c]
-                bias[c] = bias[c] + walk * nrm[3 + c]
+                for q in range(nl):
+                    bq = bias[c, q]
+                    ym[3 + c, q] = ym[3 + c, q] + (sig_g * nrm[c, q] + bq)
+                    ym[c, q] = ym[c, q] + sig_a * nrm[6 + c, q]
+                    bias[c, q] = bq + walk * nrm[3 + c, q]
         slot = k % (dly + 1)
-        for a in range(p):
-            ybuf[slot, a] = y[a]
         seen = max(k - dly, 0) % (dly + 1)
-        # ---- 3. FAFE correct with the believed mode's matrices (eq. (28) integrated)
         for a in range(p):
-            v = 0.0
-            for j in range(n):
-                v += C[b, a, j] * xh[j]
-            ey[a] = ybuf[seen, a] - v
-        for i in range(r):
-            v = 0.0
-            for j in range(p):
-                v += K[b, i, j] * ey[j]
-            sv[i] = v
-            if k == 0:
-                eta[i] = eta[i] - zeta * sv[i]
-            gh[i] = eta[i] + zeta * sv[i]
-        # the control law's desired acceleration per axis (the law's own code), then u
+            for q in range(nl):
+                ybuf[slot, a, q] = ym[a, q]
+        # ---- 3. the observer's correction (believed mode), the control law's errors
+        kz = k == 0
+        #@CORRECT
         #@CONTROL
-        for a in range(kk):
-            v = 0.0
-            for j in range(kk):
-                v += A21[b, a, j] * xh[j]
-            for j in range(kk):
-                v += A22[b, a, j] * xh[kk + j]
-            for j in range(r):
-                v += F2[b, a, j] * gh[j]
-            ades[a] = ades[a] - v
-        for c in range(m):
-            v = 0.0
-            for a in range(kk):
-                v += B2pinv[b, c, a] * ades[a]
-            u[c] = v - fk[c]
-            uf[c] = u[c] + fk[c]
-        # ---- 4. the allocator: [m g; u + f_bar] -> commands, clipped
-        sat = _allocate(thrust, uf, Minv, kF, w_min, w_max, cmd)
-        # ---- record (time, component, run)
-        if k % rec_every == 0:
-            o_mode[rec, rr] = mode
-            o_bel[rec, rr] = b
-            o_sat[rec, rr] = 1 if sat else 0
-            for i in range(NP):
-                o_x[rec, i, rr] = x[i]
-            for i in range(n):
-                o_xhat[rec, i, rr] = xh[i]
-            for i in range(r):
-                o_g[rec, i, rr] = gk[i]
-                o_ghat[rec, i, rr] = gh[i]
-            for i in range(m):
-                o_u[rec, i, rr] = u[i]
+        # ---- 4. the allocator: [m g; u + f_bar] -> rotor speed commands, clipped
+        for q in range(nl):
+            v0 = W[(O_UF + 0) * L + q]
+            v1 = W[(O_UF + 1) * L + q]
+            v2 = W[(O_UF + 2) * L + q]
+            sat = False
             for i in range(4):
-                o_cmd[rec, i, rr] = cmd[i]
+                ti = Minv[i, 0] * thrust
+                ti += Minv[i, 1] * v0
+                ti += Minv[i, 2] * v1
+                ti += Minv[i, 3] * v2
+                wq = math.sqrt(max(ti, 0.0) / kF)
+                cmd[i, q] = min(max(wq, w_min), w_max)
+                sat = sat | (ti < tlo) | (ti > thi)
+            satf[q] = 1.0 if sat else 0.0
+        # ---- record, (time, component, run)
+        if k % rec_every == 0:
+            for q in range(nv):
+                o_mode[rec, lo + q] = mode[q]
+                o_bel[rec, lo + q] = bmode[q]
+                o_sat[rec, lo + q] = 1 if satf[q] != 0.0 else 0
+            for i in range(n):
+                for q in range(nv):
+                    o_x[rec, i, lo + q] = x[i, q]
+                for q in range(nv):
+                    o_xhat[rec, i, lo + q] = xh[i, q]
+            for i in range(4):
+                for q in range(nv):
+                    o_x[rec, n + i, lo + q] = rx[i, q]
+                for q in range(nv):
+                    o_cmd[rec, i, lo + q] = cmd[i, q]
+            for i in range(r):
+                for q in range(nv):
+                    o_g[rec, i, lo + q] = gk[i, q]
+                for q in range(nv):
+                    o_ghat[rec, i, lo + q] = gh[i, q]
+            for i in range(m):
+                for q in range(nv):
+                    o_u[rec, i, lo + q] = u[i, q]
             rec += 1
         if k == nsteps:
             break
-        # ---- observer prediction z = Phi z + Gu (u + f) + Ge e_y, believed mode
-        for i in range(nz):
-            v = 0.0
-            for j in range(n):
-                v += Phi[b, i, j] * xh[j]
-            for j in range(r):
-                v += Phi[b, i, n + j] * eta[j]
-            for j in range(m):
-                v += Gu[b, i, j] * uf[j]
-            for j in range(p):
-                v += Ge[b, i, j] * ey[j]
-            z[i] = v
-        for i in range(n):
-            xh[i] = z[i]
-        for i in range(r):
-            eta[i] = z[n + i]
-        # ---- 5. the vehicle over [t, t + Ts], cut at the true switches and signal breaks
+        # ---- the observer's prediction (believed mode)
+        #@OBSERVER
+        # ---- 5. the vehicle over [t, t + Ts], each lane cut at its switches and at breaks
         tend = (k + 1) * Ts
         while brk[ib] <= t:
             ib += 1
-        tc = t
+        inner = brk[ib] < tend
+        for q in range(nl):
+            tc[q] = t
         while True:
-            while ptr < pend and path_t[ptr] <= tc:
-                mode = path_m[ptr]
-                ptr += 1
-            nxt = path_t[ptr] if ptr < pend else math.inf
-            j = ib
-            while brk[j] <= tc:
-                j += 1
-            te = min(min(nxt, tend), brk[j])
-            if not te > tc:
+            nsw = 0
+            for q in range(nl):
+                nsw += 1 if (ptr[q] < pend[q] and path_t[ptr[q]] <= tc[q]) else 0
+            for q in range(nl if nsw else 0):
+                md = mode[q]
+                while ptr[q] < pend[q] and path_t[ptr[q]] <= tc[q]:
+                    mode[q] = path_m[ptr[q]]
+                    ptr[q] += 1
+                if mode[q] != md:
+                    for i in range(4):
+                        effl[i, q] = eff[mode[q], i]
+                    for a in range(p):
+                        for j in range(n):
+                            Ctl[a, j, q] = C[mode[q], a, j]
+            for q in range(nl):
+                nxt[q] = path_t[ptr[q]] if ptr[q] < pend[q] else math.inf
+            if inner:
+                for q in range(nl):
+                    j = ib
+                    while brk[j] <= tc[q]:
+                        j += 1
+                    te[q] = min(min(nxt[q], tend), brk[j])
+            else:
+                for q in range(nl):
+                    te[q] = min(nxt[q], tend)
+            nbusy = 0
+            nreg = 0
+            for q in range(nl):
+                tq = te[q]
+                h[q] = (tq - tc[q]) / S if tq > tc[q] else 0.0
+                nbusy += 1 if tq > tc[q] else 0
+                nreg += 1 if (tc[q] == t) & (tq == tend) else 0
+            if nbusy == 0:
                 break
-            h = (te - tc) / S
-            regular = (not per_run_signals) and tc == t and te == tend
-            for st in range(S):
-                ts_ = tc + st * h
-                t_end = te if st == S - 1 else min(tc + (st + 1) * h, te)
-                for sidx in range(3):
-                    if regular:
+            # g at each sub-step's three stage times (a step's end: the left limit)
+            if (not per_run_signals) and nreg == nl:
+                for st in range(S):
+                    for sidx in range(3):
                         jt = 2 * S * k + 2 * st + sidx
                         for c in range(nsig_g):
-                            gst[sidx, c] = tab_gl[jt, c] if sidx == 2 else tab_g[jt, c]
-                    else:
-                        tt = ts_ if sidx == 0 else (ts_ + 0.5 * h if sidx == 1 else t_end)
-                        _eval_signals(code, consts, starts, cstarts, g0, g1, tt, prm, sg, 0,
-                                      stack, sidx == 2)
-                        for c in range(nsig_g):
-                            gst[sidx, c] = sg[0, c]
-                em = eff[mode]
-                _rotor_rhs(x, cmd, gst[0], em, pos, spins, kF, kM, J, tau_m, kst[0])
-                for i in range(NP):
-                    xs[i] = x[i] + 0.5 * h * kst[0, i]
-                _rotor_rhs(xs, cmd, gst[1], em, pos, spins, kF, kM, J, tau_m, kst[1])
-                for i in range(NP):
-                    xs[i] = x[i] + 0.5 * h * kst[1, i]
-                _rotor_rhs(xs, cmd, gst[1], em, pos, spins, kF, kM, J, tau_m, kst[2])
-                for i in range(NP):
-                    xs[i] = x[i] + h * kst[2, i]
-                _rotor_rhs(xs, cmd, gst[2], em, pos, spins, kF, kM, J, tau_m, kst[3])
-                for i in range(NP):
-                    x[i] = x[i] + (h / 6.0) * (kst[0, i] + 2.0 * kst[1, i] + 2.0 * kst[2, i]
-                                               + kst[3, i])
-            tc = te
-        # a switch exactly at t_{k+1} holds from t_{k+1} on: taken at the next sample
+                            v = tab_gl[jt, c] if sidx == 2 else tab_g[jt, c]
+                            for q in range(nl):
+                                gst[st, sidx, c, q] = v
+            else:
+                for q in range(nl):
+                    regular = (not per_run_signals) and tc[q] == t and te[q] == tend
+                    prm = params[:, min(lo + q, R - 1)]
+                    for st in range(S):
+                        ts_ = tc[q] + st * h[q]
+                        t_end = te[q] if st == S - 1 else min(tc[q] + (st + 1) * h[q], te[q])
+                        for sidx in range(3):
+                            if h[q] == 0.0:
+                                for c in range(nsig_g):
+                                    gst[st, sidx, c, q] = 0.0
+                            elif regular:
+                                jt = 2 * S * k + 2 * st + sidx
+                                for c in range(nsig_g):
+                                    gst[st, sidx, c, q] = (tab_gl[jt, c] if sidx == 2
+                                                           else tab_g[jt, c])
+                            else:
+                                tt = ts_ if sidx == 0 else (ts_ + 0.5 * h[q] if sidx == 1
+                                                            else t_end)
+                                _eval_signals(code, consts, starts, cstarts, g0, g1, tt, prm,
+                                              sg, 0, stack, sidx == 2)
+                                for c in range(nsig_g):
+                                    gst[st, sidx, c, q] = sg[0, c]
+            for st in range(S):
+                # RK4 sub-step: one loop over the lanes per stage (one copy of the
+                # right-hand side in the code: a quarter of the compile time of four)
+                for stage in range(4):
+                    sidx = 0 if stage == 0 else (1 if stage < 3 else 2)
+                    cst = 0.0 if stage == 0 else (0.5 if stage < 3 else 1.0)
+                    prev = max(stage - 1, 0)
+                    for q in range(nl):
+                        ch = cst * h[q]
+                        kt0, kt1, kt2, kt3 = (kF * effl[0, q], kF * effl[1, q],
+                                              kF * effl[2, q], kF * effl[3, q])
+                        dm0, dm1, dm2, dm3 = (kM * effl[0, q], kM * effl[1, q],
+                                              kM * effl[2, q], kM * effl[3, q])
+                        if stage == 0:
+                            v0, v1, v3, v4, v5 = x[0, q], x[1, q], x[3, q], x[4, q], x[5, q]
+                            v6, v7, v8, v9 = rx[0, q], rx[1, q], rx[2, q], rx[3, q]
+                        else:
+                            v0 = x[0, q] + ch * kst[prev, 0, q]
+                            v1 = x[1, q] + ch * kst[prev, 1, q]
+                            v3 = x[3, q] + ch * kst[prev, 3, q]
+                            v4 = x[4, q] + ch * kst[prev, 4, q]
+                            v5 = x[5, q] + ch * kst[prev, 5, q]
+                            v6 = rx[0, q] + ch * kst[prev, 6, q]
+                            v7 = rx[1, q] + ch * kst[prev, 7, q]
+                            v8 = rx[2, q] + ch * kst[prev, 8, q]
+                            v9 = rx[3, q] + ch * kst[prev, 9, q]
+                        (d0, d1, d2, d3, d4, d5, d6, d7, d8, d9) = _rhs_lane(
+                            v0, v1, v3, v4, v5, v6, v7, v8, v9, cmd[0, q], cmd[1, q],
+                            cmd[2, q], cmd[3, q], gst[st, sidx, 0, q], gst[st, sidx, 1, q],
+                            gst[st, sidx, 2, q], kt0, kt1, kt2, kt3, dm0, dm1, dm2, dm3, geo)
+                        kst[stage, 0, q] = d0
+                        kst[stage, 1, q] = d1
+                        kst[stage, 2, q] = d2
+                        kst[stage, 3, q] = d3
+                        kst[stage, 4, q] = d4
+                        kst[stage, 5, q] = d5
+                        kst[stage, 6, q] = d6
+                        kst[stage, 7, q] = d7
+                        kst[stage, 8, q] = d8
+                        kst[stage, 9, q] = d9
+                for i in range(n):
+                    for q in range(nl):
+                        x[i, q] = x[i, q] + (h[q] / 6.0) * (kst[0, i, q] + 2.0 * kst[1, i, q]
+                                                            + 2.0 * kst[2, i, q] + kst[3, i, q])
+                for i in range(4):
+                    for q in range(nl):
+                        rx[i, q] = rx[i, q] + (h[q] / 6.0) * (
+                            kst[0, n + i, q] + 2.0 * kst[1, n + i, q]
+                            + 2.0 * kst[2, n + i, q] + kst[3, n + i, q])
+            for q in range(nl):
+                tc[q] = te[q]
+        # a switch exactly at t_{k+1} is taken at the next sample (right-continuous path)
         # ---- divergence: the reference loop's order (x and xhat, eta, rotor speeds)
-        bad = -1
-        for i in range(n):
-            if not (abs(x[i]) <= bound and abs(xh[i]) <= bound):
-                bad = i
-                break
-        if bad < 0:
+        nbad = 0
+        for q in range(nl):
+            ok = True
+            for i in range(n):
+                ok = ok & (abs(x[i, q]) <= bound) & (abs(xh[i, q]) <= bound)
             for i in range(r):
-                if not abs(eta[i]) <= bound:
-                    bad = n + i
-                    break
-        if bad < 0:
-            for i in range(n, NP):
-                if not abs(x[i]) <= bound:
-                    bad = i + r
-                    break
-        if bad >= 0:
-            status[rr] = 1
-            div_step[rr] = k + 1
-            div_state[rr] = bad
-            break
-    for q in range(rec, nrec):
-        o_mode[q, rr] = 0
-        o_bel[q, rr] = 0
-        o_sat[q, rr] = 0
-        for i in range(NP):
-            o_x[q, i, rr] = 0.0
-        for i in range(n):
-            o_xhat[q, i, rr] = 0.0
-        for i in range(r):
-            o_g[q, i, rr] = 0.0
-            o_ghat[q, i, rr] = 0.0
-        for i in range(m):
-            o_u[q, i, rr] = 0.0
-        for i in range(4):
-            o_cmd[q, i, rr] = 0.0
+                ok = ok & (abs(etah[i, q]) <= bound)
+            for i in range(4):
+                ok = ok & (abs(rx[i, q]) <= bound)
+            okv[q] = ok
+            nbad += 0 if ok or not alive[q] else 1
+        for q in range(nl if nbad else 0):
+            if not okv[q] and alive[q]:
+                bad = -1
+                for i in range(n):
+                    if not (abs(x[i, q]) <= bound and abs(xh[i, q]) <= bound):
+                        bad = i
+                        break
+                if bad < 0:
+                    for i in range(r):
+                        if not abs(etah[i, q]) <= bound:
+                            bad = n + i
+                            break
+                if bad < 0:
+                    for i in range(4):
+                        if not abs(rx[i, q]) <= bound:
+                            bad = n + r + i
+                            break
+                alive[q] = False
+                ndead += 1
+                if q < nv:
+                    status[lo + q] = 1
+                    div_step[lo + q] = k + 1
+                    div_state[lo + q] = bad
+        for q in range(nl if ndead else 0):
+            if not alive[q]:
+                for i in range(n):
+                    x[i, q] = 0.0
+                    xh[i, q] = 0.0
+                for i in range(r):
+                    etah[i, q] = 0.0
+                for i in range(4):
+                    rx[i, q] = 0.0
 
 
 @numba.njit(parallel=True, **_opts)
@@ -301,8 +452,9 @@ def run_kernel(
     #@PARAMS
 ):
     R = x0.shape[1]
-    for rr in prange(R):
-        _run(
-            rr,
+    nblocks = (R + LANES - 1) // LANES
+    for b in prange(nblocks):
+        _block(
+            b,
             #@ARGS
         )
