@@ -52,6 +52,10 @@ def _assert_kernel_is_reference(pb, res, q, ref, tol=1e-9):
      "sensors": {"delay_samples": 3}},
     {"mode_information": {"kind": "known", "delay": 0.0}, "sensors": {"model": "ideal"},
      "simulation": {"control_rate": 250.0, "substeps": 2}},
+    # the robustness study's switches, and its extended-state observer
+    {"plant": {"motor_lag": False, "saturation": False, "rigid_body": "linear"},
+     "observer": {"law": "eso", "bandwidth": 40.0, "zeta": 0.0}},
+    {"plant": {"saturation": False}, "observer": {"law": "conventional"}},
 ])
 def test_kernel_equals_reference_loop(case):
     """On a given path with switches inside control intervals, and on the run's own drawn

@@ -143,3 +143,34 @@ def test_thrust_to_weight_about_two_with_table_1():
     veh = _vehicle()
     assert 1.7 < veh.thrust_to_weight < 2.1
     np.testing.assert_allclose(4 * veh.kF * veh.hover_speed ** 2, 1.121 * 9.80, rtol=1e-12)
+
+
+@pytest.mark.parametrize("mode", [0, 1, 3])
+def test_idealised_switches_give_the_design_model_exactly(mode):
+    """rigid_body = "linear", motor_lag = false, saturation = false: at any state (not only
+    hover) the vehicle's derivative is the design model's (13), A x + B_i u, plus the
+    torque channels F (g + d_i) (d_i the hover torque the weak rotor leaves), for a torque u
+    that would saturate the rotors (no clipping: exact)."""
+    from mjftc.api import prepare
+    from mjftc.model.plants.rotors import QuadrotorRotors
+    from mjftc.scenario.schema import resolve_scenario, scenario_dict, scenario_from_dict
+
+    d = scenario_dict(resolve_scenario("qdrone-rotors"))
+    d["plant"] = {**d["plant"], "rigid_body": "linear", "motor_lag": False,
+                  "saturation": False}
+    _, pb = prepare(scenario_from_dict(d, "ideal"))
+    loop = QuadrotorRotors.loop(pb)
+    veh, sysm = loop.vehicle, pb.system
+    rng = np.random.default_rng(mode)
+    x = np.concatenate([rng.normal(scale=0.5, size=6), np.full(4, 100.0)])
+    u = np.array([1.0, -0.6, 0.02])  # beyond w_max on a rotor (would clip), thrusts > 0
+    cmd, sat = loop.actuate(u, np.zeros(3))
+    assert sat and np.max(cmd) > veh.w_max
+    assert np.all(veh.allocator.thrusts(veh.hover_thrust, u) > 0)
+    xp = loop.hold(x, cmd)
+    np.testing.assert_array_equal(xp[6:], cmd)
+    g = np.array([0.01, -0.02, 0.005])
+    got = loop.rhs(mode, xp, cmd, np.zeros(3), g)
+    want = sysm.A[mode] @ x[:6] + sysm.B[mode] @ u + sysm.F[mode] @ (g + veh.hover_torque(mode))
+    np.testing.assert_allclose(got[:6], want, rtol=1e-9, atol=1e-9)
+    np.testing.assert_array_equal(got[6:], 0.0)  # no lag: the speeds stay at the command

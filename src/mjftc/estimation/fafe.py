@@ -101,6 +101,13 @@ class ObserverLaw(Component):
         """The zeta the observer runs with (the design may use another)."""
         return float(params.zeta)
 
+    @classmethod
+    def design_poles(cls, params, n: int, r: int, Ts: float) -> np.ndarray:
+        """The poles ``design = "poles"`` places when ``observer.poles`` is not given."""
+        from ..design.poles import default_poles
+
+        return default_poles(n, r, params.zeta, Ts)
+
 
 @OBSERVERS.register
 class FAFEObserver(ObserverLaw):
@@ -222,3 +229,6 @@ class ConventionalObserver(FAFEObserver):
     @classmethod
     def run_zeta(cls, params) -> float:
         return 0.0
+
+
+from . import eso  # noqa: E402, F401  (registers law "eso", a subclass of FAFEObserver)

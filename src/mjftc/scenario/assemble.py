@@ -146,11 +146,11 @@ def _gains(sc: Scenario, system: MarkovJumpSystem) -> ObserverGains:
     key = design_key(sc, "poles")
     g = cache_get(key, system)
     if g is None:
-        from ..design.poles import default_poles, place_observer
+        from ..design.poles import place_observer
         from ..errors import DesignInfeasible
 
         poles = (ob.poles if ob.poles is not None else
-                 default_poles(system.n, system.r, ob.zeta, 1.0 / sc.simulation.control_rate))
+                 law.design_poles(ob, system.n, system.r, 1.0 / sc.simulation.control_rate))
         try:
             g = place_observer(system, poles, ob.zeta, ob.Lambda)
         except DesignInfeasible as exc:

@@ -169,6 +169,8 @@ def reference_run(problem, seed: int, run: int = 0, path: ModePath | None = None
         y = plant.measure(i, x)
         u = fc.step(t, y if sensors.ideal else sensors.seen(k, y), b + 1)
         cmd, sat = plant.actuate(u, fc.known_input(t) if plant.uses_known_input else None)
+        if hasattr(plant, "hold"):  # e.g. rotor speeds that follow their command at once
+            x = plant.hold(x, cmd)
         out.mode[k], out.x[k], out.xhat[k], out.ghat[k], out.u[k] = i, x, fc.xhat, fc.ghat, u
         out.believed[k], out.command[k], out.saturated[k] = b, cmd, sat
         out.g[k] = fg(t, False)[1]

@@ -63,6 +63,8 @@ def simulate_rotors(problem, st, kernel, seed: int, idx: np.ndarray, record_ever
         J=np.ascontiguousarray(veh.J), tau_m=float(veh.tau_m), w_min=float(veh.w_min),
         w_max=float(veh.w_max), Minv=np.ascontiguousarray(veh.allocator.Minv),
         thrust=float(veh.hover_thrust), w_hover=float(veh.hover_speed),
+        lag=bool(sc.plant.motor_lag), clip=bool(sc.plant.saturation),
+        nonlin=sc.plant.rigid_body == "nonlinear",
         imu=sens.model == "imu", sig_g=float(sig_g), walk=float(walk), sig_a=float(sig_a),
         dly=int(sens.delay_samples), seed=int(seed), runs=np.ascontiguousarray(idx, np.int64),
         x0=np.ascontiguousarray(x0), xhat0=np.repeat(problem.xhat0[:, None], R, axis=1),

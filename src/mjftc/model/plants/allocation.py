@@ -52,11 +52,12 @@ class Allocator:
         """Rotor thrusts t = M^-1 [T; u] (N), before any limit."""
         return self.Minv @ np.concatenate(([thrust], np.asarray(u, float)))
 
-    def __call__(self, thrust: float, u) -> tuple[np.ndarray, bool]:
+    def __call__(self, thrust: float, u, clip: bool = True) -> tuple[np.ndarray, bool]:
         """(w_cmd (4,), saturated): saturated when some rotor's thrust lies outside
-        [k_F w_min^2, k_F w_max^2] and its speed was clipped to the limit."""
+        [k_F w_min^2, k_F w_max^2] and its speed was clipped to the limit (``clip=False``:
+        not clipped, the flag still set where it would have been)."""
         t = self.thrusts(thrust, u)
         w = np.sqrt(np.maximum(t, 0.0) / self.kF)
-        wc = np.clip(w, self.w_min, self.w_max)
+        wc = np.clip(w, self.w_min, self.w_max) if clip else w
         sat = bool(np.any(t < self.kF * self.w_min ** 2) or np.any(t > self.kF * self.w_max ** 2))
         return wc, sat

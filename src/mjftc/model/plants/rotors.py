@@ -68,6 +68,14 @@ class RotorsSection(PlantParams):
                                        description="tau_m, s")
     rotor_speed_min: float = Field(PX4_SIH["rotor_speed_min"], ge=0, description="rad/s")
     rotor_speed_max: float = Field(PX4_SIH["rotor_speed_max"], gt=0, description="rad/s")
+    motor_lag: bool = Field(True, description="false: each rotor's speed is its command at "
+                            "once (no first-order lag; the robustness study's switch)")
+    saturation: bool = Field(True, description="false: commands are not clipped to "
+                             "[rotor_speed_min, rotor_speed_max] (thrust stays >= 0); the "
+                             "saturated flag still says when they would have been")
+    rigid_body: Literal["nonlinear", "linear"] = Field(
+        "nonlinear", description="linear: phi' = p, theta' = q, psi' = r and J w' = tau "
+        "(the small-angle model (12), no gyroscopic term)")
     effectiveness: list[list[float]] = Field(
         default_factory=lambda: [list(e) for e in DEFAULT_ROTOR_EFFECTIVENESS],
         description="per mode, thrust and drag effectiveness of rotors 1..4, in (0, 1]")
@@ -155,6 +163,10 @@ class RotorVehicle:
         out[2] = qr / math.cos(th)
         out[3:6] = wd
         out[6:10] = (w_cmd - w) / self.tau_m
+        if self.params.rigid_body == "linear":
+            # the small-angle model (12): Euler rates = body rates, J w' = tau
+            out[0], out[1], out[2] = p, q, r
+            out[3:6] = tau / J
         return out
 
     def design_matrices(self):
@@ -195,8 +207,19 @@ class RotorLoop:
         return self.system.C[mode] @ xp[:6]
 
     def actuate(self, u, f_bar):
-        """Rotor speed commands for the torque u + f_bar and the hover thrust m g."""
-        return self.vehicle.allocator(self.vehicle.hover_thrust, u + f_bar)
+        """Rotor speed commands for the torque u + f_bar and the hover thrust m g (clipped
+        unless ``plant.saturation = false``)."""
+        return self.vehicle.allocator(self.vehicle.hover_thrust, u + f_bar,
+                                      clip=self.vehicle.params.saturation)
+
+    def hold(self, xp, command) -> np.ndarray:
+        """The plant state at the start of the interval in which ``command`` is held: the
+        rotor speeds jump to it with ``plant.motor_lag = false``, else unchanged."""
+        if self.vehicle.params.motor_lag:
+            return xp
+        xp = np.array(xp, float)
+        xp[6:10] = command
+        return xp
 
     def rhs(self, mode: int, xp, command, f, g) -> np.ndarray:
         return self.vehicle.rhs(mode, xp, command, g)

@@ -170,6 +170,10 @@ class RotorKernelArgs:
     Minv: np.ndarray
     thrust: float
     w_hover: float
+    # the robustness study's switches (plant.motor_lag, .saturation, .rigid_body)
+    lag: bool
+    clip: bool
+    nonlin: bool
     # sensors (model/sensors.py): imu on, the scales of n_k, m_k, a_k (imu_scales), the delay
     # in samples; the counter-based draws are keyed by (seed, run index) (runs: (R,) int64)
     imu: bool

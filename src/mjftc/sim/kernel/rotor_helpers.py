@@ -170,10 +170,11 @@ def _normal_pair(key, c):
 
 @numba.njit(inline="always", **_opts)
 def _rhs_lane(phi, th, p, q, r, w0, w1, w2, w3, c0, c1, c2, c3, g0, g1, g2, kt0, kt1, kt2, kt3,
-              dm0, dm1, dm2, dm3, geo):
+              dm0, dm1, dm2, dm3, geo, nonlin):
     """:func:`_rotor_rhs` of one lane on scalars, the trigonometry by :func:`_sincos`
     (tan = sin / cos): the ten derivatives (angles, rates, rotor speeds). kt_i = k_F e_i,
-    dm_i = k_M e_i; geo = (x_1..x_4, y_1..y_4, s_1..s_4, Ix, Iy, Iz, tau_m). At most 30
+    dm_i = k_M e_i; geo = (x_1..x_4, y_1..y_4, s_1..s_4, Ix, Iy, Iz, tau_m); nonlin False:
+    the small-angle model (12) without the gyroscopic term. At most 30
     arguments: CPython passes more as one tuple, which numba cannot inline."""
     sph, cph = _sincos(phi)
     sth, cth = _sincos(th)
@@ -187,8 +188,10 @@ def _rhs_lane(phi, th, p, q, r, w0, w1, w2, w3, c0, c1, c2, c3, g0, g1, g2, kt0,
     tz = (((geo[8] * (dm0 * w0 * w0) + geo[9] * (dm1 * w1 * w1))
            + geo[10] * (dm2 * w2 * w2)) + geo[11] * (dm3 * w3 * w3))
     J0, J1, J2, tau_m = geo[12], geo[13], geo[14], geo[15]
-    return (p + qr * (sth / cth), q * cph - r * sph, qr / cth,
-            ((tx + g0) - q * r * (J2 - J1)) / J0,
-            ((-ty + g1) - p * r * (J0 - J2)) / J1,
-            ((tz + g2) - p * q * (J1 - J0)) / J2,
+    # nonlin False (plant.rigid_body = "linear"): the small-angle model (12), no w x J w
+    return (p + qr * (sth / cth) if nonlin else p, q * cph - r * sph if nonlin else q,
+            qr / cth if nonlin else r,
+            ((tx + g0) - q * r * (J2 - J1)) / J0 if nonlin else (tx + g0) / J0,
+            ((-ty + g1) - p * r * (J0 - J2)) / J1 if nonlin else (-ty + g1) / J1,
+            ((tz + g2) - p * q * (J1 - J0)) / J2 if nonlin else (tz + g2) / J2,
             (c0 - w0) / tau_m, (c1 - w1) / tau_m, (c2 - w2) / tau_m, (c3 - w3) / tau_m)

@@ -243,9 +243,13 @@ def _block(
                 ti += Minv[i, 2] * v1
                 ti += Minv[i, 3] * v2
                 wq = math.sqrt(max(ti, 0.0) / kF)
-                cmd[i, q] = min(max(wq, w_min), w_max)
+                cmd[i, q] = min(max(wq, w_min), w_max) if clip else wq
                 sat = sat | (ti < tlo) | (ti > thi)
             satf[q] = 1.0 if sat else 0.0
+        if not lag:  # plant.motor_lag = false: the rotor speeds are the commands at once
+            for i in range(4):
+                for q in range(nl):
+                    rx[i, q] = cmd[i, q]
         # ---- record, (time, component, run)
         if k % rec_every == 0:
             for q in range(nv):
@@ -378,7 +382,8 @@ def _block(
                         (d0, d1, d2, d3, d4, d5, d6, d7, d8, d9) = _rhs_lane(
                             v0, v1, v3, v4, v5, v6, v7, v8, v9, cmd[0, q], cmd[1, q],
                             cmd[2, q], cmd[3, q], gst[st, sidx, 0, q], gst[st, sidx, 1, q],
-                            gst[st, sidx, 2, q], kt0, kt1, kt2, kt3, dm0, dm1, dm2, dm3, geo)
+                            gst[st, sidx, 2, q], kt0, kt1, kt2, kt3, dm0, dm1, dm2, dm3, geo,
+                            nonlin)
                         kst[stage, 0, q] = d0
                         kst[stage, 1, q] = d1
                         kst[stage, 2, q] = d2
