@@ -154,6 +154,10 @@ BAD = {
                        r"mode_information: delay = -0\.01 s: must be >= 0"),
     "delay beyond horizon": ({"mode_information": {"delay": 12.0}},
                              r"mode_information\.delay = 12\.0 s is longer than the horizon"),
+    "eso bandwidth 0": ({"observer": {"law": "eso", "bandwidth": 0.0, "zeta": 0.0}},
+                        r"observer\.bandwidth: .*greater than 0 \(got 0\.0\)"),
+    "rigid body": ({"plant": {"rigid_body": "flat"}},
+                   r"plant\.rigid_body: .*'nonlinear' or 'linear' \(got 'flat'\)"),
     "negative density": ({"sensors": {"gyro_noise_density": -0.01}},
                          r"sensors\.gyro_noise_density: gyro_noise_density = -0\.01 "
                          r"deg/s/sqrt\(Hz\): must be >= 0"),

@@ -24,7 +24,7 @@ from dataclasses import dataclass
 import numpy as np
 
 __all__ = ["ROWS", "OBSERVER_LAWS", "IDEALISED", "study_scenario", "run_metrics",
-           "run_study", "COLUMNS"]
+           "run_study", "COLUMNS", "late_start"]
 
 #: the paper's idealised loop on the rotor vehicle (overrides of the scenario's sections)
 IDEALISED = {
@@ -103,8 +103,16 @@ class RunMetrics:
     saturated: np.ndarray
 
 
+def late_start(horizon: float, after: float = 3.0) -> float:
+    """Where "after 3 s" starts: 3 s, or half the horizon when that is shorter than 6 s
+    (short runs in tests; the files name the time used)."""
+    return after if horizon >= 2.0 * after else 0.5 * horizon
+
+
 def run_metrics(res, after: float = 3.0) -> RunMetrics:
-    """:class:`RunMetrics` of a SimResult (NaN where a run diverged)."""
+    """:class:`RunMetrics` of a SimResult (NaN where a run diverged); max |angle| over the
+    samples at or after :func:`late_start`."""
+    after = late_start(float(res.problem.scenario.simulation.horizon), after)
     k = res.problem.second_order.k
     xd = res.problem.controller.xd
     late = res.t >= after - 1e-12

@@ -22,7 +22,7 @@ def robustness(
     seed: Annotated[int | None, typer.Option(help="overrides simulation.seed")] = None,
 ):
     """Robustness study: robustness.csv, robustness.md, robustness.png."""
-    from ..analysis.robustness import ROWS, run_study, study_scenario
+    from ..analysis.robustness import ROWS, late_start, run_study, study_scenario
     from ..api import prepare
     from ..errors import UsageError
     from ..report.robustness import write_robustness
@@ -42,7 +42,8 @@ def robustness(
     rows = run_study(sc, runs, s, progress=progress)
     write_robustness(rows, out, {"scenario": sc.name, "runs": runs, "seed": s,
                                  "horizon": sc.simulation.horizon,
-                                 "controller": sc.controller.law})
+                                 "controller": sc.controller.law,
+                                 "after": late_start(sc.simulation.horizon)})
     typer.echo(f"wrote {out}/robustness.csv, robustness.md, robustness.png")
 
 

@@ -34,7 +34,8 @@ def _markdown(rows: list[dict], meta: dict) -> str:
     lines = [f"# Robustness of {meta['scenario']}: one idealisation removed at a time", "",
              f"{meta['runs']} runs per row and observer (seed {meta['seed']}, common random "
              f"numbers), {meta['horizon']:g} s each; controller {meta['controller']}. "
-             "Metrics over the runs that did not diverge.", "",
+             f"Metrics over the runs that did not diverge; \"after 3 s\": from "
+             f"{meta['after']:g} s on.", "",
              "| row | observer | " + " | ".join(_HEAD[c] for c in COLUMNS) + " |",
              "|---|---|" + "---|" * len(COLUMNS)]
     for r in rows:
