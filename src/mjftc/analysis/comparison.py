@@ -61,7 +61,10 @@ def observer_names() -> tuple[str, ...]:
     """Every observer a comparison accepts: the registered laws and ``eso``."""
     from ..estimation.fafe import OBSERVERS as registry
 
-    return (*registry.names(), "eso")
+    names = tuple(registry.names())
+    # "eso" here is the comparison's variant (FAFE designed for zeta = 0), which the
+    # registered law of that name (estimation/eso.py, bandwidth poles) does not replace
+    return names if "eso" in names else (*names, "eso")
 
 
 def controller_names() -> tuple[str, ...]:
