@@ -12,6 +12,47 @@ os.environ.setdefault("MJFTC_CACHE", tempfile.mkdtemp(prefix="mjftc-test-cache-"
 os.environ["MJFTC_ENGINE"] = "kernel"
 os.environ["MJFTC_BACKGROUND_COMPILE"] = "0"
 
+_PRECOMPILING: list = []
+_FOREGROUND: list = []
+_STOPPED: list = []
+
+
+def pytest_collection_finish(session):
+    """A broad run compiles the suite's kernel structures side by side (suite_kernels.py)."""
+    import suite_kernels
+
+    if session.items and suite_kernels.wanted(session.config):
+        _PRECOMPILING.extend(suite_kernels.start())
+    import mjftc.sim.engine as engine
+    from mjftc.sim.kernel.codegen import is_compiled, is_loaded
+
+    real = engine.kernel_for
+
+    def noted(st):  # a structure the session compiles in its own process
+        if not is_loaded(st) and not is_compiled(st):
+            _FOREGROUND.append(st)
+        return real(st)
+
+    engine.kernel_for = noted
+
+
+def pytest_sessionfinish(session):
+    import suite_kernels
+
+    _STOPPED.append(suite_kernels.stop(_PRECOMPILING))
+
+
+def pytest_terminal_summary(terminalreporter):
+    if _PRECOMPILING:
+        stopped = sum(_STOPPED)
+        terminalreporter.write_line(
+            f"mjftc: {len(_PRECOMPILING)} kernel structure(s) compiling side by side "
+            f"(tests/suite_kernels.py), {stopped} of them stopped unfinished")
+    for st in _FOREGROUND:
+        terminalreporter.write_line(
+            f"mjftc: kernel structure {st.key} compiled in the foreground: "
+            "add a problem of it to tests/suite_kernels.py")
+
 
 @pytest.fixture(scope="session")
 def reproduce_dir(tmp_path_factory):

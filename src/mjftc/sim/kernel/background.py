@@ -62,17 +62,18 @@ def _take_lock(path: Path) -> bool:
     return False
 
 
-def compile_in_background(problem, st) -> bool:
+def compile_in_background(problem, st, *, force: bool = False):
     """Start compiling the kernel of structure ``st`` (of ``problem``) in a detached
-    process, unless one is running or it is disabled; True if one was started."""
-    if not background_enabled() or st.key in _STARTED:
-        return False
+    process, unless one is running or it is disabled (``force``: even then); the process
+    (a :class:`subprocess.Popen`) if one was started, else None."""
+    if (not force and not background_enabled()) or st.key in _STARTED:
+        return None
     try:
         lock = lock_path(st)
         if not _take_lock(lock):
-            return False
+            return None
     except OSError:  # an unwritable cache: the foreground compiles when it must
-        return False
+        return None
     _STARTED.add(st.key)
     try:
         fd, job = tempfile.mkstemp(prefix="mjftc-compile-", suffix=".pkl")
@@ -80,15 +81,14 @@ def compile_in_background(problem, st) -> bool:
             pickle.dump({"problem": problem, "lock": str(lock),
                          "specialize": bool(st.specialized)}, fh)
         env = dict(os.environ, OPENBLAS_NUM_THREADS="1", MJFTC_BACKGROUND_COMPILE="0")
-        subprocess.Popen(
+        return subprocess.Popen(
             [sys.executable, "-m", "mjftc.sim.kernel.background", job],
             stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
             start_new_session=True, close_fds=True, env=env,
             preexec_fn=lambda: os.nice(19))
     except Exception:
         lock.unlink(missing_ok=True)
-        return False
-    return True
+        return None
 
 
 def wait_for(st, poll: float = 0.25) -> bool:
