@@ -24,11 +24,13 @@ The mode path is the scenario's chain drawn by ``Problem.draw_run(seed, run)`` (
 ``run_rng(seed, run)``), so a run here and ``mjftc simulate`` of the same scenario and seed
 follow the same mode path and sensor noise.
 
-Altitude hold (so that the attitude test is not a free fall): T = m (g + k_p (z_0 - z) -
-k_d v_z) / (cos phi cos theta), k_p = 4 1/s^2, k_d = 4 1/s (critically damped at 2 rad/s),
-the cosine floored at 0.5, from RotorPy's true altitude and climb rate (not from the flight
-computer, which estimates attitude only). Our numpy plant has no translation and uses
-T = m g.
+Altitude hold (so that the attitude test is not a free fall): T = m (g + a) / (cos phi
+cos theta), a = k_p (z_0 - z) - k_d v_z clipped to +-0.05 g, k_p = 4 1/s^2, k_d = 4 1/s
+(critically damped at 2 rad/s), the cosine floored at 0.5, from RotorPy's true altitude and
+climb rate (not from the flight computer, which estimates attitude only). The clip keeps
+the rotors' authority for the attitude: a weak rotor makes the vehicle sink, and a hold that
+asks for the lost thrust saturates the rotors (our allocator clips rotor by rotor with no
+axis priority). Our numpy plant has no translation and uses T = m g.
 
 Not supported: RotorPy's own sensors (``Imu``, motion capture), wind, ground contact and
 its controllers; RotorPy's motor noise (``motor_noise_std``, drawn from numpy's global
@@ -49,7 +51,7 @@ from ..errors import ScenarioError, UsageError
 
 __all__ = ["VEHICLES", "Vehicle", "vehicle_for", "quat_from_euler", "euler_from_quat",
            "rotorpy_problem", "rotorpy_run", "simulate_rotorpy", "faulty_multirotor_class",
-           "ALTITUDE_GAINS"]
+           "ALTITUDE_GAINS", "ALTITUDE_AUTHORITY"]
 
 MISSING = "RotorPy is not installed; mjftc rotorpy needs it: pip install -e '.[rotorpy]'"
 
@@ -64,6 +66,10 @@ VEHICLES = {
 
 #: altitude hold (k_p 1/s^2, k_d 1/s): critically damped at 2 rad/s
 ALTITUDE_GAINS = (4.0, 4.0)
+#: its correction is clipped to this fraction of g: the attitude keeps the rotors' authority
+#: (the allocator clips rotor by rotor with no axis priority; an unbounded hold, asking for
+#: the thrust a weak rotor lost, saturated 44 % of the samples and tripled the attitude error)
+ALTITUDE_AUTHORITY = 0.05
 
 
 def _rotorpy():
@@ -343,7 +349,9 @@ def rotorpy_run(problem, vehicle: Vehicle, seed: int, run: int = 0, path=None):
         y = loop.measure(i, xd)
         u = fc.step(t, y if sensors.ideal else sensors.seen(k, y), b + 1)
         tilt = max(math.cos(ang[0]) * math.cos(ang[1]), 0.5)
-        thrust = mass * (grav - kp * state["x"][2] - kd * state["v"][2]) / tilt
+        acc = -kp * state["x"][2] - kd * state["v"][2]
+        lim = ALTITUDE_AUTHORITY * grav
+        thrust = mass * (grav + min(max(acc, -lim), lim)) / tilt
         cmd, sat = ours.allocator(min(max(thrust, 0.0), t_max),
                                   u + fc.known_input(t))
         rec["x"][k], rec["xhat"][k], rec["ghat"][k], rec["u"][k] = xd, fc.xhat, fc.ghat, u
