@@ -289,7 +289,7 @@ def test_cli_rotorpy_writes_simulate_files_and_vehicle(tmp_path):
     # the same columns as mjftc simulate of the rotor scenario
     from mjftc.sim.engine import simulate_problem
 
-    sim = simulate_problem(prepare(str(p), horizon=0.01)[1], seed=2)
+    sim = simulate_problem(prepare(str(p), horizon=0.01)[1], seed=2, engine="reference")
     assert (out / "trajectory.csv").read_text().splitlines()[0] == ",".join(sim.columns())
     v = json.loads((out / "vehicle.json").read_text())
     assert v["rotorpy_quad_params"]["mass"] == 0.5  # RotorPy's hummingbird_params.py

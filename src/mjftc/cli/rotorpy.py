@@ -11,8 +11,8 @@ from typing import Annotated
 
 import typer
 
-from ..errors import SimulationDiverged
-from .common import Scenario_, check_out, fail, guarded
+from ..errors import ScenarioError, SimulationDiverged, UsageError
+from .common import Scenario_, check_out, fail, flag_terms, guarded
 
 __all__ = ["register"]
 
@@ -32,7 +32,8 @@ def rotorpy(
     from ..report.run_files import write_run_files
 
     check_out(out)
-    sc, pb, veh = rotorpy_problem(scenario, vehicle, seed=seed)
+    with flag_terms("vehicle", errors=(UsageError, ScenarioError)):
+        sc, pb, veh = rotorpy_problem(scenario, vehicle, seed=seed)
     typer.echo(f"note: RotorPy's {vehicle} vehicle (solve_ivp each 1/control_rate; about "
                "1 s per simulated second)", err=True)
     res = rotorpy_run(pb, veh, seed=sc.simulation.seed)

@@ -168,7 +168,7 @@ def _packaged(name: str, section) -> Vehicle:
     qp = dict(mod.quad_params)
     qp["motor_noise_std"] = 0.0
     if qp["num_rotors"] != 4 or any(qp.get(k, 0.0) != 0.0 for k in ("Ixy", "Ixz", "Iyz")):
-        raise ScenarioError(f"--vehicle {name}: not a four-rotor vehicle with a diagonal "
+        raise ScenarioError(f"vehicle={name}: not a four-rotor vehicle with a diagonal "
                             "inertia; mjftc's design model needs both")
     pos = np.array([np.asarray(v, float) for v in qp["rotor_pos"].values()])
     arm = np.hypot(pos[:, 0], pos[:, 1])
@@ -178,7 +178,7 @@ def _packaged(name: str, section) -> Vehicle:
     perm = np.argmin(diff, axis=1)
     if sorted(perm) != [0, 1, 2, 3] or diff[np.arange(4), perm].max() > 1.0 \
             or np.ptp(arm) > 1e-9 * arm.max() or np.any(pos[:, 2] != 0.0):
-        raise ScenarioError(f"--vehicle {name}: its rotors are not a planar X at equal arms "
+        raise ScenarioError(f"vehicle={name}: its rotors are not a planar X at equal arms "
                             f"(azimuths {np.round(az, 1).tolist()} deg); mjftc's frame 'x' "
                             "needs -45, 135, 45, -135 deg")
     dirs = np.asarray(qp["rotor_directions"], float)
@@ -197,7 +197,7 @@ def vehicle_for(section, name: str = "ours") -> Vehicle:
     """The vehicle ``name`` (:data:`VEHICLES`) for a scenario whose ``[plant]`` is
     ``section`` (kind ``quadrotor-rotors``)."""
     if name not in VEHICLES:
-        raise UsageError(f"--vehicle {name!r}: unknown; valid: {', '.join(VEHICLES)}")
+        raise UsageError(f"vehicle={name!r}: unknown; valid: {', '.join(VEHICLES)}")
     return _ours(section) if name == "ours" else _packaged(name, section)
 
 
@@ -278,9 +278,9 @@ def rotorpy_problem(scenario, vehicle: str = "ours", *, seed=None, horizon=None,
                             "use a scenario of kind 'quadrotor-rotors' (e.g. qdrone-rotors)")
     veh = vehicle_for(sc.plant, vehicle)
     if vehicle != "ours":
+        base = sc.base_dir  # a gains file beside the scenario stays found
         sc = sc.model_copy(deep=True)
-        sc.base_dir = getattr(scenario, "base_dir", None) if not isinstance(scenario, str) \
-            else sc.base_dir
+        sc.base_dir = base
         sc.plant = veh.section
         sc.description = f"{sc.description} (vehicle: RotorPy's {vehicle})"
         pb = build_problem(sc)
