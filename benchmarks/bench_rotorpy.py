@@ -42,22 +42,25 @@ def main():
             spent[0] += time.perf_counter() - t0
 
     cls.step = timed_step
-    t_rp, t_step, t_ours = [], [], []
+    t_rp, t_step, t_ours, c_rp, c_ours = [], [], [], [], []
     for _ in range(a.repeats):
         spent[0] = 0.0
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.process_time()
         rp.rotorpy_run(pb, veh, seed=1)
         t_rp.append(time.perf_counter() - t0)
+        c_rp.append(time.process_time() - c0)
         t_step.append(spent[0])
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.process_time()
         simulate_problem(pb_ours, seed=1)
         t_ours.append(time.perf_counter() - t0)
+        c_ours.append(time.process_time() - c0)
     cls.step = step
     med = statistics.median
     print(f"10 s at 1 kHz, qdrone-rotors, vehicle {a.vehicle}, medians of {a.repeats}:")
-    print(f"  RotorPy loop (mjftc rotorpy): {med(t_rp):.2f} s, of which Multirotor.step "
-          f"{med(t_step):.2f} s")
-    print(f"  our engine ({choose_engine(pb_ours, 1)}): {med(t_ours):.2f} s")
+    print(f"  RotorPy loop (mjftc rotorpy): {med(t_rp):.2f} s wall ({med(c_rp):.2f} CPU-s), "
+          f"of which Multirotor.step {med(t_step):.2f} s wall")
+    print(f"  our engine ({choose_engine(pb_ours, 1)}): {med(t_ours):.2f} s wall "
+          f"({med(c_ours):.2f} CPU-s)")
 
 
 if __name__ == "__main__":

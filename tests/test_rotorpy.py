@@ -327,3 +327,31 @@ def test_cli_rotorpy_without_the_extra(tmp_path, monkeypatch):
     assert r.output.strip().splitlines() == [
         "error: RotorPy is not installed; mjftc rotorpy needs it: pip install -e '.[rotorpy]'"]
     assert not (tmp_path / "x").exists()
+
+
+def test_delayed_mode_and_imu_as_our_loop_sees_them(monkeypatch):
+    """The packaged scenario's sensors (BMI088 IMU from the sensors' own generator) and mode
+    learnt 50 ms late reach the computer on RotorPy as in our loop: the believed mode
+    switches 50 samples after the true one, and the estimates follow our loop's to 1e-4.
+    Level start and no altitude feedback, so that the thrusts differ only by RotorPy's tilt
+    compensation m g / (cos phi cos theta) against our m g (0.3 % in the fault's transient
+    tilt: measured 1.2e-5 in the estimates); a different noise draw would move the
+    estimates by the noise, about 2e-3 rad in the angles."""
+    import mjftc.integrations.rotorpy as rp
+    from mjftc.sim.reference import reference_run
+
+    monkeypatch.setattr(rp, "ALTITUDE_GAINS", (0.0, 0.0))
+    sc = mjftc.load_scenario("qdrone-rotors").model_copy(deep=True)
+    sc.simulation.horizon = 0.3
+    sc.initial.x = [0.0] * 6
+    assert sc.mode_information.kind == "delayed" and sc.sensors.model == "imu"
+    path = ModePath(np.array([0.0, 0.1005]), np.array([0, 1]), 0.3)  # between samples
+    _, pb, veh = rotorpy_problem(sc)
+    res = rotorpy_run(pb, veh, seed=1, path=path)
+    ours = reference_run(pb, seed=1, run=0, path=path)
+    bel = res.plant["believed"][0]
+    assert np.flatnonzero(np.diff(res.mode[0]))[0] + 1 == 101
+    assert np.flatnonzero(np.diff(bel))[0] + 1 == 151
+    assert np.array_equal(bel, ours.believed)
+    assert np.abs(res.xhat[0] - ours.xhat).max() < 1e-4
+    assert np.abs(res.x[0][:, :3] - ours.x[:, :3]).max() < 1e-4  # angles; rates 3e-4 rad/s

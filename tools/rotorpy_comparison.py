@@ -3,10 +3,12 @@ FAFE and the conventional observer, NFTSM and PD, each on our numpy plant (the r
 loop) and on RotorPy's vehicle with the same parameters (``--vehicle ours``).
 
     python tools/rotorpy_comparison.py --out DIR [--run 8] [--horizon 10] [--kind known]
+    python tools/rotorpy_comparison.py --out DIR --paths 6
 
 Writes DIR/comparison.md (the table of docs/ROTORS_ROTORPY.md) and DIR/attitude.png
 (|angle| over time, both plants, every variant). Seed 1; run 8's path has modes 1, 4, 1, 3,
-1, 4, 3 (several rotor faults after 3 s).
+1, 4, 3 (several rotor faults after 3 s). ``--paths N``: instead, FAFE + NFTSM and FAFE + PD
+on runs 0..N-1 on both plants, DIR/paths.md (max |angle| after 3 s per run and law).
 """
 
 from __future__ import annotations
@@ -44,12 +46,15 @@ def main():
     ap.add_argument("--run", type=int, default=8)
     ap.add_argument("--horizon", type=float, default=10.0)
     ap.add_argument("--kind", default="known", help="mode information: known | delayed")
+    ap.add_argument("--paths", type=int, default=0)
     a = ap.parse_args()
     sc = mjftc.load_scenario("qdrone-rotors").model_copy(deep=True)
     sc.mode_information = ModeInformation(kind=a.kind, delay=0.05 if a.kind == "delayed"
                                           else 0.0)
     sc.simulation.horizon = a.horizon
     a.out.mkdir(parents=True, exist_ok=True)
+    if a.paths:
+        return paths_table(sc, a)
     rows, curves = [], []
     for obs in ("fafe", "conventional"):
         for ctrl in ("nftsm", "pd"):
@@ -97,6 +102,43 @@ def main():
     fig.savefig(tmp, dpi=110, format="png")
     os.replace(tmp, a.out / "attitude.png")
     print((a.out / "comparison.md").read_text())
+
+
+def paths_table(sc, a):
+    """max |angle| after 3 s of FAFE + NFTSM and FAFE + PD on runs 0..N-1, both plants."""
+    from mjftc.api import prepare
+    from mjftc.integrations.rotorpy import rotorpy_problem, rotorpy_run
+    from mjftc.io import atomic_write_text
+    from mjftc.sim.reference import reference_run
+
+    lines = [f"qdrone-rotors, mode information {a.kind}, seed 1, {a.horizon:g} s at 1 kHz: "
+             "max abs angle after 3 s (rad)", "",
+             "| run | faulty after 3 s | ours NFTSM | ours PD | RotorPy NFTSM | RotorPy PD |",
+             "|---" * 6 + "|"]
+    v = []
+    for run in range(a.paths):
+        row = []
+        for plant in ("ours", "rotorpy"):
+            for ctrl in ("nftsm", "pd"):
+                if plant == "ours":
+                    r = reference_run(prepare(sc, controller=ctrl)[1], seed=1, run=run)
+                    t, x, md = r.t, r.x, r.mode
+                else:
+                    _, pb, veh = rotorpy_problem(sc, controller=ctrl)
+                    res = rotorpy_run(pb, veh, seed=1, run=run)
+                    t, x, md = res.t, res.x[0], res.mode[0]
+                row.append(float(np.abs(x[t >= 3.0, :3]).max()))
+        frac = float((md[t >= 3.0] > 0).mean())
+        v.append(row)
+        lines.append(f"| {run} | {100 * frac:.0f} % | " + " | ".join(f"{q:.4f}" for q in row)
+                     + " |")
+        print(lines[-1], flush=True)
+    v = np.array(v)
+    lines.append("| mean | | " + " | ".join(f"{q:.4f}" for q in v.mean(axis=0)) + " |")
+    lines += ["", f"PD below NFTSM: ours {int((v[:, 1] < v[:, 0]).sum())} of {len(v)}, "
+              f"RotorPy {int((v[:, 3] < v[:, 2]).sum())} of {len(v)}"]
+    atomic_write_text(a.out / "paths.md", "\n".join(lines) + "\n")
+    print("\n".join(lines))
 
 
 if __name__ == "__main__":
