@@ -329,6 +329,11 @@ def test_cli_rotorpy_without_the_extra(tmp_path, monkeypatch):
     assert not (tmp_path / "x").exists()
 
 
+def _global_rng_state():
+    _, key, pos, has_gauss, cached = np.random.get_state()
+    return key.tolist(), pos, has_gauss, cached
+
+
 def test_delayed_mode_and_imu_as_our_loop_sees_them(monkeypatch):
     """The packaged scenario's sensors (BMI088 IMU from the sensors' own generator) and mode
     learnt 50 ms late reach the computer on RotorPy as in our loop: the believed mode
@@ -347,6 +352,7 @@ def test_delayed_mode_and_imu_as_our_loop_sees_them(monkeypatch):
     assert sc.mode_information.kind == "delayed" and sc.sensors.model == "imu"
     path = ModePath(np.array([0.0, 0.1005]), np.array([0, 1]), 0.3)  # between samples
     _, pb, veh = rotorpy_problem(sc)
+    before = _global_rng_state()
     res = rotorpy_run(pb, veh, seed=1, path=path)
     ours = reference_run(pb, seed=1, run=0, path=path)
     bel = res.plant["believed"][0]
@@ -354,4 +360,5 @@ def test_delayed_mode_and_imu_as_our_loop_sees_them(monkeypatch):
     assert np.flatnonzero(np.diff(bel))[0] + 1 == 151
     assert np.array_equal(bel, ours.believed)
     assert np.abs(res.xhat[0] - ours.xhat).max() < 1e-4
+    assert _global_rng_state() == before  # numpy's global generator untouched
     assert np.abs(res.x[0][:, :3] - ours.x[:, :3]).max() < 1e-4  # angles; rates 3e-4 rad/s

@@ -291,7 +291,19 @@ def rotorpy_run(problem, vehicle: Vehicle, seed: int, run: int = 0, path=None):
     """Run ``run`` of ``problem`` on RotorPy's ``vehicle``: a
     :class:`~mjftc.sim.result.SimResult` of one run in ``simulate``'s layout (x: the angles
     from RotorPy's quaternion and its body rates; ``plant``: rotor speeds, commands, the
-    believed mode, saturation), ``engine = "rotorpy"``. ``path`` overrides the mode path."""
+    believed mode, saturation), ``engine = "rotorpy"``. ``path`` overrides the mode path.
+
+    RotorPy's ``Multirotor.step`` draws its motor noise (zero here) from numpy's global
+    generator on every step; that generator's state is restored afterwards, so that using
+    the library changes nothing global."""
+    saved = np.random.get_state()
+    try:
+        return _run(problem, vehicle, seed, run, path)
+    finally:
+        np.random.set_state(saved)
+
+
+def _run(problem, vehicle: Vehicle, seed: int, run: int, path):
     from ..flight import FlightComputer
     from ..model.mode_information import believed_path
     from ..model.plants.rotors import RotorLoop, build_vehicle
