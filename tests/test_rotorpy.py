@@ -159,6 +159,17 @@ def test_packaged_vehicle_rotor_map_matches_rotorpy_allocation(rotor_problem):
         M = mixer(ours.positions, ours.spins, ours.kF, ours.kM)
         assert np.allclose(rp.f_to_TM[:, veh.perm], M, atol=1e-12), name
         assert ours.J.tolist() == [rp.Ixx, rp.Iyy, rp.Izz]
+    # our own vehicle's RotorPy parameters: the rotors, spins and coefficients of RotorPy's
+    # PX4 SIH file (where ours come from), rotor for rotor; the body is Table 1's
+    from rotorpy.vehicles.px4_sihsim_quadx_params import quad_params as px4
+
+    qp = vehicle_for(rotor_problem[0].plant, "ours").quad_params
+    for j in range(4):
+        assert np.allclose(qp["rotor_pos"][f"r{j + 1}"], px4["rotor_pos"][f"r{j + 1}"],
+                           atol=1e-15)
+    assert np.array_equal(qp["rotor_directions"], px4["rotor_directions"])
+    for k in ("k_eta", "k_m", "tau_m", "rotor_speed_min", "rotor_speed_max"):
+        assert qp[k] == px4[k], k
     # PX4's numbering is RotorPy's px4 file's; the Hummingbird's rotor 1 is front-left
     assert vehicle_for(rotor_problem[0].plant, "px4-sih").perm.tolist() == [0, 1, 2, 3]
     assert vehicle_for(rotor_problem[0].plant, "hummingbird").perm.tolist() == [1, 3, 0, 2]
