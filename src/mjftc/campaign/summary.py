@@ -30,7 +30,7 @@ from ..io import atomic_write_text
 from ..scenario.schema import scenario_from_dict
 from . import storage as st
 
-__all__ = ["summarize", "compute_summary"]
+__all__ = ["summarize", "compute_summary", "summary_of"]
 
 
 def summarize(out: Path, problem=None) -> dict:
@@ -48,7 +48,6 @@ def compute_summary(out: Path, problem=None) -> dict:
 
     out = Path(out)
     led = st.open_ledger(out)
-    lay = led.layout
     grp = zarr.open_group(str(out / st.STORE_NAME), mode="r", zarr_format=3)
     attrs = dict(grp.attrs)
     if problem is None:
@@ -56,7 +55,14 @@ def compute_summary(out: Path, problem=None) -> dict:
 
         problem = build_problem(scenario_from_dict(tomllib.loads(attrs["scenario_toml"]),
                                                    "campaign scenario"))
-    pb = problem
+    return summary_of(grp, attrs, led, problem)
+
+
+def summary_of(grp, attrs: dict, led: st.Ledger, pb) -> dict:
+    """The summary of the committed chunks of ``led`` in the arrays of ``grp`` (a zarr group
+    of a campaign store, or anything indexed the same way: a sweep's point,
+    :mod:`.sweep_store`), with the store's attributes ``attrs`` and the problem ``pb``."""
+    lay = led.layout
     sel = _committed(led)
     n = int(sel.sum())
     T = lay.n_time

@@ -13,7 +13,7 @@ import sys
 
 import typer
 
-from . import compare, design, montecarlo, report, reproduce, scenarios, simulate
+from . import compare, design, montecarlo, report, reproduce, scenarios, simulate, sweep
 from .provenance import record_commands, version_option
 
 __all__ = ["app", "main"]
@@ -22,7 +22,7 @@ app = typer.Typer(add_completion=False, no_args_is_help=True, pretty_exceptions_
                   help="Observer-based fault-tolerant control of Markov jump nonlinear systems.")
 
 # in the order of `mjftc --help`
-for _command in (scenarios, simulate, reproduce, design, compare, montecarlo, report):
+for _command in (scenarios, simulate, reproduce, design, compare, montecarlo, sweep, report):
     _command.register(app)
 record_commands(app)  # every result written records the command line (mjftc.provenance)
 version_option(app)

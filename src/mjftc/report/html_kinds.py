@@ -185,7 +185,21 @@ def _kind(name, detect, render):
     return Kind(name, detect, render)
 
 
-BUILTIN = [_kind("montecarlo", _is_campaign, _render_campaign),
+# ------------------------------------------------------------------------------ sweep
+def _is_sweep(d: Path) -> bool:
+    from .sweep_html import is_sweep
+
+    return is_sweep(d)
+
+
+def _render_sweep(d: Path):
+    from .sweep_html import render_sweep
+
+    return render_sweep(d)
+
+
+BUILTIN = [_kind("sweep", _is_sweep, _render_sweep),  # before montecarlo: it has a ledger too
+           _kind("montecarlo", _is_campaign, _render_campaign),
            _kind("reproduce", _is_reproduce, _render_reproduce),
            _kind("compare", _is_compare, _render_compare),
            _kind("simulate", _is_run, _render_run)]

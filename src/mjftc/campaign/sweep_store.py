@@ -1,0 +1,210 @@
+"""A sweep's storage: one zarr group ``DIR/sweep.zarr`` plus an atomic JSON ledger.
+
+Every variable of a campaign store (:mod:`.storage`: ``metrics`` (run, metric), ``ise_e``,
+``diverged``, ``switches``, ``time_in_mode``, the decimated trajectories) gets the sweep's
+dimensions in front: one per swept key for a Cartesian product (named by the key,
+``observer.zeta``, with its values as coordinate), or one ``point`` dimension for a zipped
+sweep (every key a coordinate along it). Read it with ``xarray.open_zarr(DIR /
+"sweep.zarr")``: ``ds.metrics.sel({"observer.zeta": 0.5}, metric="tracking_error.rms")``.
+A point that failed holds fill values (NaN, -1); ``point_status`` says why.
+
+Commit unit: (point, chunk). Each owns disjoint chunk files (zarr chunks are one point and
+one campaign chunk along ``run``); it is committed once its files are on disk by adding it
+to ``DIR/ledger.json`` (atomic rewrite with fsync), and ``--resume`` recomputes whatever is
+not listed. A failed point is listed with its reason.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import shutil
+import warnings
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from .. import provenance
+from ..errors import UsageError
+from ..io import atomic_write_text, staging_dir
+from . import storage as st
+
+__all__ = ["SweepLedger", "create_sweep_store", "open_sweep_ledger", "open_sweep_store",
+           "write_point_chunk", "PointGroup", "STORE_NAME", "LEDGER_NAME", "FORMAT"]
+
+STORE_NAME = "sweep.zarr"
+LEDGER_NAME = st.LEDGER_NAME
+FORMAT = "mjftc-sweep/1"
+
+
+@dataclass
+class SweepLedger:
+    """``DIR/ledger.json``: the sweep's identity, the point layout, committed (point, chunk)
+    pairs and failed points with their reasons."""
+
+    path: Path
+    identity: dict
+    layout: st.CampaignLayout  # of one point
+    shape: tuple[int, ...]
+    completed: set[tuple[int, int]] = field(default_factory=set)
+    failed: dict[int, str] = field(default_factory=dict)
+
+    @property
+    def n_points(self) -> int:
+        return int(np.prod(self.shape))
+
+    def save(self) -> None:
+        data = {"format": FORMAT, "identity": self.identity, "layout": self.layout.to_json(),
+                "shape": list(self.shape), "completed": sorted([p, c] for p, c in self.completed),
+                "failed": {str(p): r for p, r in sorted(self.failed.items())}}
+        atomic_write_text(self.path, json.dumps(data, indent=1) + "\n")
+
+    def commit(self, p: int, c: int) -> None:
+        self.completed.add((int(p), int(c)))
+        self.save()
+
+    def fail(self, p: int, reason: str) -> None:
+        self.failed[int(p)] = reason
+        self.save()
+
+    def missing(self, p: int) -> list[int]:
+        return [c for c in range(self.layout.n_chunks) if (p, c) not in self.completed]
+
+    def point_ledger(self, p: int) -> st.Ledger:
+        """The campaign ledger of point ``p`` (its committed chunks), as the summary reads
+        it (:func:`mjftc.campaign.summary.summary_of`)."""
+        h = self.identity["point_hashes"][p]
+        return st.Ledger(self.path, h, int(self.identity["seed"]), self.layout,
+                         {c for q, c in self.completed if q == p})
+
+    @property
+    def complete(self) -> bool:
+        return all(p in self.failed or not self.missing(p) for p in range(self.n_points))
+
+
+def open_sweep_ledger(out: Path) -> SweepLedger:
+    p = Path(out) / LEDGER_NAME
+    try:
+        d = json.loads(p.read_text())
+        if d.get("format") != FORMAT:
+            raise ValueError
+        return SweepLedger(p, d["identity"], st.CampaignLayout.from_json(d["layout"]),
+                           tuple(int(x) for x in d["shape"]),
+                           {(int(a), int(b)) for a, b in d["completed"]},
+                           {int(k): str(v) for k, v in d["failed"].items()})
+    except FileNotFoundError:
+        raise UsageError(f"out={out}: not a sweep directory (no {LEDGER_NAME}); give the "
+                         "directory of an earlier 'mjftc sweep' or a new one") from None
+    except (ValueError, KeyError, TypeError):
+        raise UsageError(f"out={out}: {LEDGER_NAME} is unreadable or not a sweep's ({FORMAT}); "
+                         "start the sweep in another directory") from None
+
+
+def _codec():
+    return st._codec()
+
+
+def create_sweep_store(out: Path, led: SweepLedger, dims: tuple[str, ...],
+                       coords: dict[str, tuple[tuple[str, ...], list[float]]],
+                       attrs: dict) -> SweepLedger:
+    """Create ``out`` (absent or empty) with an empty store and ledger, atomically (built in a
+    staging directory beside it, then renamed). ``dims``: the sweep's dimensions;
+    ``coords``: name -> (dims, values) of the swept keys."""
+    import zarr
+
+    out = Path(out)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    lay, shape = led.layout, led.shape
+    one = (1,) * len(shape)
+    tmp = staging_dir(out)
+    try:
+        g = zarr.open_group(str(tmp / STORE_NAME), mode="w", zarr_format=3)
+        g.attrs.update({**attrs, **provenance.record(led.identity["base_hash"])})
+        for name, (vdims, vshape, chunks, dtype, fill) in st._variables(lay).items():
+            a = g.create_array(name, shape=shape + vshape, chunks=one + chunks, dtype=dtype,
+                               fill_value=fill, dimension_names=dims + vdims,
+                               compressors=_codec())
+            unit, desc = st._DOC[name]
+            a.attrs.update({"units": unit, "description": desc})
+        status = g.create_array("point_status", shape=shape, chunks=shape, dtype=str,
+                                dimension_names=dims)
+        status[...] = np.full(shape, "pending", dtype=object)
+        status.attrs["description"] = "ok, or the reason the point failed (also in ledger.json)"
+        base = {"run": (np.arange(lay.n_runs), ""),
+                "time": (np.arange(lay.n_time) * lay.record_step, "s"),
+                "mode": (np.arange(1, lay.n_modes + 1), ""),
+                "axis": (np.array(lay.axes, dtype=str), ""),
+                "metric": (np.array(lay.metric_names, dtype=str), "")}
+        for name, (vals, unit) in base.items():
+            a = g.create_array(name, shape=vals.shape, chunks=vals.shape if vals.size else (1,),
+                               dtype=vals.dtype if name not in ("axis", "metric") else str,
+                               dimension_names=(name,))
+            a[...] = vals
+            a.attrs["units"] = unit
+        for name, (cdims, vals) in coords.items():
+            v = np.asarray(vals, dtype=float)
+            a = g.create_array(name, shape=v.shape, chunks=v.shape, dtype="float64",
+                               dimension_names=cdims)
+            a[...] = v
+            a.attrs["description"] = f"swept scenario key {name}"
+        if dims == ("point",):
+            a = g.create_array("point", shape=shape, chunks=shape, dtype="int64",
+                               dimension_names=dims)
+            a[...] = np.arange(shape[0])
+        with warnings.catch_warnings():  # "consolidated metadata is not in the v3 spec"
+            warnings.simplefilter("ignore")
+            zarr.consolidate_metadata(str(tmp / STORE_NAME))
+        tled = SweepLedger(tmp / LEDGER_NAME, led.identity, lay, shape, set(), {})
+        tled.save()
+        if out.exists():
+            out.rmdir()  # only an empty directory gets here
+        os.replace(tmp, out)
+    except BaseException:
+        shutil.rmtree(tmp, ignore_errors=True)
+        raise
+    led.path = out / LEDGER_NAME
+    return led
+
+
+def open_sweep_store(out: Path, mode: str = "r+"):
+    import zarr
+
+    return zarr.open_group(str(Path(out) / STORE_NAME), mode=mode, zarr_format=3)
+
+
+def write_point_chunk(group, led: SweepLedger, p: int, c: int, data: dict) -> None:
+    """Write the arrays of chunk ``c`` of point ``p`` into their (disjoint) region."""
+    lo, hi = led.layout.bounds(c)
+    gi = tuple(int(i) for i in np.unravel_index(p, led.shape))
+    for name, arr in data.items():
+        if arr.shape[0] != hi - lo:
+            raise ValueError(f"point {p} chunk {c}: {name} has {arr.shape[0]} runs, "
+                             f"expected {hi - lo}")
+        group[name][gi + (slice(lo, hi),)] = arr
+
+
+def set_status(group, led: SweepLedger, p: int, status: str) -> None:
+    gi = tuple(int(i) for i in np.unravel_index(p, led.shape))
+    group["point_status"][gi] = status
+
+
+class _PointArray:
+    def __init__(self, a, gi: tuple[int, ...]):
+        self.a, self.gi = a, gi
+
+    def __getitem__(self, key):
+        key = key if isinstance(key, tuple) else (key,)
+        return self.a[self.gi + key]
+
+
+class PointGroup:
+    """The arrays of one point of a sweep store, indexed as a campaign store's (the point's
+    indices prepended), so a campaign's summary reads a point unchanged."""
+
+    def __init__(self, group, led: SweepLedger, p: int):
+        self.group = group
+        self.gi = tuple(int(i) for i in np.unravel_index(p, led.shape))
+
+    def __getitem__(self, name):
+        return _PointArray(self.group[name], self.gi)
