@@ -35,7 +35,7 @@ from pathlib import Path
 import numpy as np
 import tomllib
 
-from ..errors import GainsError, MjftcError, ScenarioError, UsageError
+from ..errors import MjftcError, UsageError
 from . import storage as st
 from . import sweep_store as ss
 from .runner import DEFAULT_CHUNK, DEFAULT_RECORD_STEP, _canonical, _check_args, _metric_names
@@ -138,14 +138,17 @@ def plan_sweep(scenario, sets: list[str], *, runs: int, seed: int | None = None,
                record_step: float = DEFAULT_RECORD_STEP) -> SweepPlan:
     """The sweep's points with their scenarios and problems; UsageError / ScenarioError for a
     bad key or value (naming ``set`` and the point)."""
-    from ..api import prepare
     from ..scenario.assemble import build_problem
-    from ..scenario.schema import scenario_dict
+    from ..scenario.schema import resolve_scenario, scenario_dict, scenario_from_dict
     from ..sim.engine import refuse_reference_only
 
-    base, pb0 = prepare(scenario, seed=seed)
-    refuse_reference_only(pb0)
-    base, _, base_hash = _canonical(base)
+    # the base scenario need not build (its zeta may be one the design cannot meet): only
+    # the points are built
+    sc0 = resolve_scenario(scenario) if isinstance(scenario, (str, Path)) else scenario
+    doc = scenario_dict(sc0)
+    if seed is not None:
+        doc["simulation"]["seed"] = seed
+    base, _, base_hash = _canonical(scenario_from_dict(doc, "option", sc0.base_dir))
     doc = scenario_dict(base)
     if isinstance(sets, str):
         sets = [sets]
@@ -159,9 +162,9 @@ def plan_sweep(scenario, sets: list[str], *, runs: int, seed: int | None = None,
         pt = Point(i, vals, sc, text, h)
         try:
             pt.problem = build_problem(sc)
-        except (ScenarioError, GainsError, UsageError) as exc:
-            raise type(exc)(f"set={label!r}: {exc}") from None
-        except MjftcError as exc:  # the method cannot deliver here: recorded, the sweep goes on
+        except MjftcError as exc:
+            # the schema took the value but the problem cannot be built there (an infeasible
+            # design at this zeta, gains that cannot be placed): recorded, the sweep goes on
             pt.failed = f"{type(exc).__name__}: {exc}"
         except np.linalg.LinAlgError as exc:
             pt.failed = f"LinAlgError: {exc}"
@@ -169,6 +172,7 @@ def plan_sweep(scenario, sets: list[str], *, runs: int, seed: int | None = None,
     ok = [p for p in points if p.failed is None]
     rec_every, steps, lay = {}, 0, None
     if ok:
+        refuse_reference_only(ok[0].problem)  # a plant kind the kernel cannot run
         rs = _common_record_step(record_step, [1.0 / p.problem.Ts for p in ok])
         for p in ok:
             pb = p.problem
@@ -189,8 +193,9 @@ def plan_sweep(scenario, sets: list[str], *, runs: int, seed: int | None = None,
             rec_every[p.index] = re_
             steps = max(steps, pb.nsteps * max(1, int(pb.scenario.simulation.substeps)))
     else:
-        raise UsageError("set=...: no point of the sweep can be built ("
-                         + points[0].failed + "); nothing was written")
+        raise UsageError(f"set={_point_label(axes, points[0].values)!r}: no point of the "
+                         f"sweep can be built (the first: {points[0].failed}); give values "
+                         "where the scenario is valid (nothing was written)")
     return SweepPlan(axes, bool(zip_), shape, points, base, base_hash,
                      int(base.simulation.seed), int(runs), lay, rec_every, steps)
 

@@ -120,10 +120,7 @@ def parse_values(text: str, spec: str | None = None) -> tuple[float, ...]:
                            _count(spec, parts[2]))
     else:
         vals = [_number(spec, x.strip()) for x in t.split(",")]
-    out = tuple(float(v) for v in vals)
-    if len(set(out)) != len(out):
-        raise _bad(spec, f"{t!r} repeats a value; give each value once")
-    return out
+    return tuple(float(v) for v in vals)
 
 
 def _lookup(doc: dict, path: tuple, spec: str, key: str):
@@ -197,7 +194,15 @@ def grid(axes: list[Axis], zip_: bool) -> tuple[tuple[int, ...], list[tuple[floa
             shown = ", ".join(f"{k}: {n}" for k, n in lens.items())
             raise UsageError(f"zip=True: every --set needs as many values ({shown})")
         n = len(axes[0].values)
-        return (n,), [tuple(a.values[i] for a in axes) for i in range(n)]
+        pts = [tuple(a.values[i] for a in axes) for i in range(n)]
+        if len(set(pts)) != n:
+            raise UsageError(f"zip=True: a point is given twice ({', '.join(keys)}); give "
+                             "each point once")
+        return (n,), pts
+    for a in axes:
+        if len(set(a.values)) != len(a.values):
+            raise UsageError(f"set={a.key!r}: a value is given twice; give each value once "
+                             "(or --zip for points of several keys)")
     shape = tuple(len(a.values) for a in axes)
     if math.prod(shape) > MAX_POINTS:
         raise UsageError(f"set=...: {math.prod(shape)} points (product of {shape}); give at "

@@ -120,8 +120,9 @@ def sweep_figure(summary: dict, metrics=DEFAULT_METRICS, system=None):
         if heat:
             x = np.asarray([r["values"][keys[1]] for r in pts[:shape[1]]])
             y = np.asarray([pts[i * shape[1]]["values"][keys[0]] for i in range(shape[0])])
-            im = ax.imshow(m, origin="lower", aspect="auto", cmap="viridis",
-                           extent=_extent(x, y))
+            # a mesh of vector cells rather than an image (imshow): the SVG of two
+            # heatmaps then holds no two images of one id
+            im = ax.pcolormesh(_edges(x), _edges(y), m, cmap="viridis", shading="flat")
             ax.set_xticks(x if x.size <= 12 else x[:: max(1, x.size // 8)])
             ax.set_yticks(y if y.size <= 12 else y[:: max(1, y.size // 8)])
             ax.set_xlabel(_key_label(summary, keys[1]))
@@ -173,14 +174,12 @@ def _key_label(summary: dict, key: str) -> str:
     return label(key, summary.get("units", {}).get(key, "-"))
 
 
-def _extent(x: np.ndarray, y: np.ndarray):
-    def edges(v):
-        if v.size == 1:
-            return v[0] - 0.5, v[0] + 0.5
-        d = np.diff(v)
-        return v[0] - d[0] / 2, v[-1] + d[-1] / 2
-
-    return (*edges(x), *edges(y))
+def _edges(v: np.ndarray) -> np.ndarray:
+    """Cell edges around the values ``v`` (midpoints; half a step beyond the ends)."""
+    if v.size == 1:
+        return np.array([v[0] - 0.5, v[0] + 0.5])
+    mid = (v[1:] + v[:-1]) / 2
+    return np.r_[v[0] - (mid[0] - v[0]), mid, v[-1] + (v[-1] - mid[-1])]
 
 
 def sweep_system(out: Path):

@@ -81,11 +81,16 @@ def render_sweep(d: Path):
     overview += f'<p class="note">{esc(s.get("statistics", ""))}.</p>'
     secs = [Section("points", "points of the sweep", overview)]
     if names:
-        fig = sweep_figure(s, names, system)
-        cap = ("mean of each metric over the points with its 95 % CI" if
-               len(keys) == 1 or s["zip"] else "mean of each metric over the grid")
-        secs.append(Section("figures", "figure", figure_html(
-            inline_svg(svg_text(fig), "sw-", cap), cap, "sweep")))
+        # one figure per metric, each its own SVG (two colour bars of one figure are two
+        # images of one id)
+        line = len(keys) == 1 or s["zip"]
+        figs = []
+        for i, m in enumerate(names):
+            cap = (f"mean {m} over the points with its 95 % CI" if line
+                   else f"mean {m} over the grid")
+            figs.append(figure_html(inline_svg(svg_text(sweep_figure(s, [m], system)),
+                                               f"sw{i}-", cap), cap, f"sweep-{i}"))
+        secs.append(Section("figures", "figures", "".join(figs)))
     per = "".join(
         details(f"point {r['index']}: " + ", ".join(f"{k} = {r['values'][k]:g}" for k in keys)
                 + f" ({r['status']})",
