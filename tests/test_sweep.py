@@ -27,6 +27,7 @@ import pytest
 import xarray as xr
 from conftest import matrices_scenario
 from report_expect import page_tables
+from test_campaign import dask_cluster  # noqa: F401 - the fixture (a scheduler and a worker)
 from typer.testing import CliRunner
 
 from mjftc.campaign.runner import run_campaign
@@ -140,9 +141,9 @@ def test_a_sweep_over_the_limit_is_refused_without_yes(tmp_path):
     r = subprocess.run([*MJFTC, "sweep", str(toml), "--runs", "100000000", "--out", str(out),
                         "--set", "observer.zeta=0:1:20"], capture_output=True, text=True)
     assert r.returncode == 2, r.stderr
-    lines = r.stderr.strip().splitlines()
-    assert lines[0].startswith("sweep: 20 points (20) x 100000000 runs x 400 steps")
-    assert len(lines) == 2 and "--yes" in lines[1] and "estimated" in lines[1], r.stderr
+    assert r.stderr.count("\n") == 1, r.stderr
+    assert r.stderr.startswith("error: sweep: 20 points (20) x 100000000 runs x 400 steps")
+    assert "--yes" in r.stderr and "estimate" in r.stderr, r.stderr
     assert not out.exists()
 
 
@@ -329,6 +330,18 @@ def test_sigkill_at_random_times_then_resume_equals_uninterrupted(tmp_path):
     led = json.loads((out / "ledger.json").read_text())
     assert sorted(map(tuple, led["completed"])) == [(p, c) for p in range(2) for c in range(30)]
     _stores_equal(tmp_path / "ref", out)
+
+
+def test_worker_processes_and_dask_match_in_process(tmp_path, dask_cluster, monkeypatch):  # noqa: F811
+    """The points' chunks on 2 local processes and on a Dask worker (each building the
+    points' problems from their TOML) store and summarise what the in-process threads do."""
+    monkeypatch.setenv("MJFTC_KERNEL_SPECIALIZE", "0")  # what a Dask sweep runs
+    kw = dict(sets=["controller.kp=9,16", "observer.zeta=0,0.3"], runs=30, chunk=10)
+    run_sweep(_lin(), tmp_path / "local", **kw)
+    run_sweep(_lin(), tmp_path / "procs", workers=2, **kw)
+    run_sweep(_lin(), tmp_path / "dask", scheduler=dask_cluster, **kw)
+    _stores_equal(tmp_path / "local", tmp_path / "procs")
+    _stores_equal(tmp_path / "local", tmp_path / "dask")
 
 
 def test_resume_with_other_sets_is_refused(product_sweep, tmp_path):

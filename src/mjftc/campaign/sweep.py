@@ -380,14 +380,13 @@ def run_sweep(
     if led is not None:
         _check_identity(out, led, plan)
         plan.layout = led.layout
-    if on_plan:
-        on_plan(plan)
     total, secs, nbytes = plan.size()
     if not yes and (secs > LIMIT_SECONDS or nbytes > LIMIT_BYTES):
-        raise UsageError(f"this sweep is estimated at {_duration(secs)} and "
-                         f"{nbytes / 2**30:.1f} GiB of store (limits {_duration(LIMIT_SECONDS)}"
-                         f", {LIMIT_BYTES / 2**30:.0f} GiB); pass yes=True to run it, or "
-                         "fewer points or runs (nothing was written)")
+        raise UsageError(f"{plan.describe()}: above the limits ({_duration(LIMIT_SECONDS)}, "
+                         f"{LIMIT_BYTES / 2**30:.0f} GiB of store); pass yes=True to run it, "
+                         "or give fewer points or runs (nothing was written)")
+    if on_plan:
+        on_plan(plan)
     ex = None
     if led is None or not led.complete:
         ex = make_executor(workers, scheduler)

@@ -18,7 +18,7 @@ __all__ = ["register"]
 _LIBRARY_PARAMS = ("runs", "out", "seed", "chunk", "workers", "scheduler", "resume")
 
 
-def _progress_bar():
+def _progress_bar(label: str = "montecarlo"):
     """A rich progress bar (runs/s, ETA) on a TTY; None (quiet) otherwise."""
     if not sys.stderr.isatty():
         return None, None
@@ -39,7 +39,7 @@ def _progress_bar():
             sp = task.finished_speed or task.speed
             return Text(f"{sp:,.0f} runs/s" if sp else "- runs/s")
 
-    prog = Progress(TextColumn("montecarlo"), BarColumn(), MofNCompleteColumn(), _Rate(""),
+    prog = Progress(TextColumn(label), BarColumn(), MofNCompleteColumn(), _Rate(""),
                     TimeElapsedColumn(), TextColumn("ETA"), TimeRemainingColumn(),
                     console=Console(stderr=True), transient=False)
     state = {}

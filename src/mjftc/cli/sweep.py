@@ -52,7 +52,7 @@ def register(app: typer.Typer) -> None:
         from ..campaign import sweep_store
         from ..report.sweep_figures import DEFAULT_METRICS, run_sweep_with_figures
 
-        prog, bar = _progress_bar()
+        prog, bar = _progress_bar("sweep")
         plans = []
 
         def on_plan(plan):  # before anything is written: the size and time estimate
