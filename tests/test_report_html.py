@@ -296,22 +296,25 @@ def test_unreadable_store(dirs, tmp_path):
 
 # ------------------------------------------------------------------------ another kind
 def test_a_new_kind_of_directory_registers_its_renderer(tmp_path):
-    """robustness / sweep directories will come as one more Kind: a detector and a
-    renderer; `mjftc report` then pages them like the others."""
+    """robustness directories will come as one more Kind (as sweep's did): a detector and
+    a renderer; `mjftc report` then pages them like the others. (Named robustness: a kind of
+    the name of a registered one replaces it, and removing it would leave sweep
+    directories unrecognised for the rest of the session.)"""
     from mjftc.report import html
     from mjftc.report.html_page import Section, table
 
     def render(d):
-        rows = [line.split(",") for line in (d / "sweep.csv").read_text().split()]
-        return html.Rendered("mjftc sweep", {"mjftc_version": "0.1.0", "seed": 7},
+        rows = [line.split(",") for line in (d / "robustness.csv").read_text().split()]
+        return html.Rendered("mjftc robustness", {"mjftc_version": "0.1.0", "seed": 7},
                              [Section("points", "points", table("points", ["k", "v"], rows))])
 
-    kind = html.register_kind(html.Kind("sweep", lambda d: (d / "sweep.csv").is_file(),
+    kind = html.register_kind(html.Kind("robustness",
+                                        lambda d: (d / "robustness.csv").is_file(),
                                         render))
     try:
-        (tmp_path / "sweep.csv").write_text("1,2\n3,4\n5,6\n")
+        (tmp_path / "robustness.csv").write_text("1,2\n3,4\n5,6\n")
         page = report(tmp_path)
-        assert len(page_tables(page)["points"]) == 3 and "mjftc sweep" in page
+        assert len(page_tables(page)["points"]) == 3 and "mjftc robustness" in page
     finally:
         html.KINDS.remove(kind)
     _one_line_exit_2(run("report", tmp_path), "not a directory mjftc wrote")

@@ -13,9 +13,11 @@ that file's tests): no kernel of its own.
 
 from __future__ import annotations
 
+import html as html_lib
 import json
 import os
 import re
+import shlex
 import signal
 import subprocess
 import sys
@@ -374,6 +376,12 @@ def test_report_renders_a_sweep(product_sweep):
                          r'grid"', html)
     for p in range(4):
         assert f"point-{p}" in tabs
+    # the command as typed, each --set once per value (shown in the page's header)
+    want = shlex.join(["mjftc", "sweep", str(product_sweep.parent / "lin.toml"), "--set", SETS[0],
+                       "--set", SETS[1], "--runs", "40", "--out", str(product_sweep),
+                       "--chunk", "16"])
+    assert ds.attrs["command"] == want
+    assert html_lib.escape(want) in html
     assert "PARTIAL" not in html
 
 

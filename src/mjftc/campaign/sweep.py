@@ -107,7 +107,7 @@ class SweepPlan:
         total, secs, nbytes = self.size()
         shape = " x ".join(str(n) for n in self.shape)
         return (f"sweep: {len(self.points)} points ({shape}{', zipped' if self.zip else ''})"
-                f" x {self.runs} runs x {self.steps} steps = {total:.3g} control steps; "
+                f" x {self.runs} runs x {self.steps} steps = {total:.3g} steps; "
                 f"estimate {_duration(secs)}, store about {nbytes / 2**20:,.0f} MiB")
 
 

@@ -45,6 +45,9 @@ def command_line(ctx) -> str:
                 words.append(p.opts[0])
             elif p.secondary_opts:
                 words.append(p.secondary_opts[0])
+        elif getattr(p, "multiple", False) and isinstance(v, (list, tuple)):
+            for x in v:  # a repeated option (sweep's --set) as typed, once per value
+                words += [p.opts[0], str(x)]
         else:
             words += [p.opts[0], str(v)]
     return shlex.join(words)

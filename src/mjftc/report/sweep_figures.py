@@ -157,13 +157,13 @@ def sweep_figure(summary: dict, metrics=DEFAULT_METRICS, system=None):
         ax.grid(alpha=0.3)
         ax.legend(fontsize=8, loc="best")
     what = " x ".join(keys) if not summary["zip"] else ", ".join(keys) + " (zipped)"
-    fig.suptitle(f"Sweep of {what} on scenario {summary.get('scenario')!r}: "
+    fig.suptitle(f"Sweep of {what} on scenario {summary.get('scenario')!r}\n"
                  f"{len(pts)} points x {n} runs (common random numbers)", fontsize=10)
     if wide:
-        fig.subplots_adjust(left=0.07, right=0.97, top=0.86, bottom=0.13, wspace=0.3)
+        fig.subplots_adjust(left=0.07, right=0.97, top=0.82, bottom=0.13, wspace=0.3)
     else:
         h = 2.9 * nm + 0.9
-        fig.subplots_adjust(left=0.14, right=0.97, top=1 - 0.55 / h, bottom=0.55 / h,
+        fig.subplots_adjust(left=0.14, right=0.97, top=1 - 0.75 / h, bottom=0.55 / h,
                             hspace=0.45)
     return fig
 
