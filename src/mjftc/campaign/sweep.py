@@ -108,7 +108,7 @@ class SweepPlan:
         shape = " x ".join(str(n) for n in self.shape)
         return (f"sweep: {len(self.points)} points ({shape}{', zipped' if self.zip else ''})"
                 f" x {self.runs} runs x {self.steps} steps = {total:.3g} steps; "
-                f"estimate {_duration(secs)}, store about {nbytes / 2**20:,.0f} MiB")
+                f"estimate {_duration(secs)}, store about {nbytes / 2**20:,.3g} MiB")
 
 
 def _duration(s: float) -> str:
