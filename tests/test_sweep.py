@@ -124,6 +124,7 @@ def test_bad_key_or_value(paper, spec, needle):
     (["--set", "observer.zeta=0,1", "--metric", "tracking_error.rmss"],
      "did you mean 'tracking_error.rms'"),
     (["--set", "observer.zeta=0,1", "--chunk", 0], "--chunk"),
+    (["--set", "observer.zeta=0,1", "--seed", -1], "--seed -1"),
     (["--set", "markov.generator[0][1]=3,4"], "no point of the sweep"),
 ])
 def test_bad_input_is_one_line_exit_2_nothing_written(tmp_path, args, needle):

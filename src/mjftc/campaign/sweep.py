@@ -147,7 +147,9 @@ def plan_sweep(scenario, sets: list[str], *, runs: int, seed: int | None = None,
     sc0 = resolve_scenario(scenario) if isinstance(scenario, (str, Path)) else scenario
     doc = scenario_dict(sc0)
     if seed is not None:
-        doc["simulation"]["seed"] = seed
+        if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0:
+            raise UsageError(f"seed={seed}: must be an integer >= 0")
+        doc["simulation"]["seed"] = int(seed)
     base, _, base_hash = _canonical(scenario_from_dict(doc, "option", sc0.base_dir))
     doc = scenario_dict(base)
     if isinstance(sets, str):
