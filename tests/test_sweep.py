@@ -222,6 +222,19 @@ def test_zipped_control_rates_equal_campaigns(tmp_path, monkeypatch):
                           p["index"])
 
 
+def test_every_point_shares_one_kernel_structure():
+    """Swept values are data: control rate, zeta (the observer's gains), kp and the rates
+    give one general kernel structure, compiled once for all points."""
+    from mjftc.campaign.sweep import plan_sweep
+    from mjftc.sim.engine import structure
+
+    plan = plan_sweep(_lin(), ["simulation.control_rate=250,500,1000", "observer.zeta=0,0.5",
+                               "controller.kp=9,30", "markov.rate_scale=1,3"], runs=4)
+    assert len(plan.ok) == 24
+    assert len({structure(p.problem, specialize=False)[0] for p in plan.ok}) == 1
+    assert plan.layout.record_step == pytest.approx(0.012, abs=1e-15)  # 250 Hz and 1 kHz
+
+
 def test_common_random_numbers(product_sweep):
     """The same mode paths at every kp; at rate_scale 2 each run's path is its rate-1 path
     at twice the time (the record step is 0.01 s: sample k against sample 2k)."""
