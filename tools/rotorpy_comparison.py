@@ -98,6 +98,8 @@ def main():
             ax.axvline(s, color="0.8", lw=0.5)
     axs[0].legend(fontsize=8)
     axs[-1].set_xlabel("t (s)")
+    fig.suptitle("Our rotor plant vs RotorPy, one mode path of the scenario, same flight "
+                 "computer (grey lines: mode switches)", fontsize=10)
     tmp = a.out / ".attitude.png.tmp"
     fig.savefig(tmp, dpi=110, format="png")
     os.replace(tmp, a.out / "attitude.png")
