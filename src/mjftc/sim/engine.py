@@ -216,8 +216,9 @@ def default_engine() -> str:
 
 def refuse_reference_only(problem: Problem) -> None:
     """UsageError for the compiled kernel or a campaign of a problem only the numpy loop can
-    run (issue 11's vehicle, sensors and mode information are in
-    :func:`~.reference.reference_run` only: a few runs, about 3 s each)."""
+    run (``[sensors]`` or ``[mode_information]`` on a linear plant kind, whose kernel is the
+    paper's: :func:`~.reference.reference_run` only, a few runs at a time; the rotor
+    vehicle's own kernel runs them)."""
     why = problem.reference_only
     if why is not None:
         raise UsageError(f"{problem.scenario.name}: {why}; the numpy loop runs it, "
