@@ -40,6 +40,7 @@ def problems():
 
     yield build_problem(resolve_scenario("paper"))  # the paper's 6-state system
     yield build_problem(matrices_scenario())  # the 4-state two-axis matrices plant
+    yield build_problem(resolve_scenario("qdrone-rotors"))  # the rotor vehicle's own template
 
 
 def start() -> list:

@@ -13,7 +13,18 @@ import sys
 
 import typer
 
-from . import compare, design, montecarlo, report, reproduce, rotorpy, scenarios, simulate, sweep
+from . import (
+    compare,
+    design,
+    montecarlo,
+    report,
+    reproduce,
+    robustness,
+    rotorpy,
+    scenarios,
+    simulate,
+    sweep,
+)
 from .provenance import record_commands, version_option
 
 __all__ = ["app", "main"]
@@ -23,7 +34,7 @@ app = typer.Typer(add_completion=False, no_args_is_help=True, pretty_exceptions_
 
 # in the order of `mjftc --help`
 for _command in (scenarios, simulate, reproduce, design, compare, montecarlo, sweep, report,
-                 rotorpy):
+                 rotorpy, robustness):
     _command.register(app)
 record_commands(app)  # every result written records the command line (mjftc.provenance)
 version_option(app)

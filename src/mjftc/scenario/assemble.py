@@ -104,8 +104,11 @@ class Problem:
         run this problem (a plant kind without kernel code, non-ideal sensors, mode
         information other than known), or None when the compiled kernel can."""
         sc = self.scenario
-        if not PLANTS.get(sc.plant.kind).kernel:
+        plant = PLANTS.get(sc.plant.kind)
+        if not plant.kernel:
             return f"plant kind '{sc.plant.kind}' has no kernel code"
+        if getattr(plant, "kernel_template", None) is not None:
+            return None  # its own kernel runs its sensors and mode information
         if sc.sensors.model != "ideal" or sc.sensors.delay_samples:
             return "the kernel has ideal sensors only ([sensors])"
         if sc.mode_information.kind != "known":
@@ -143,11 +146,11 @@ def _gains(sc: Scenario, system: MarkovJumpSystem) -> ObserverGains:
     key = design_key(sc, "poles")
     g = cache_get(key, system)
     if g is None:
-        from ..design.poles import default_poles, place_observer
+        from ..design.poles import place_observer
         from ..errors import DesignInfeasible
 
         poles = (ob.poles if ob.poles is not None else
-                 default_poles(system.n, system.r, ob.zeta, 1.0 / sc.simulation.control_rate))
+                 law.design_poles(ob, system.n, system.r, 1.0 / sc.simulation.control_rate))
         try:
             g = place_observer(system, poles, ob.zeta, ob.Lambda)
         except DesignInfeasible as exc:
