@@ -61,6 +61,11 @@ def _figure(rows: list[dict], meta: dict) -> bytes:
         ax.scatter(pos, p95, marker="_", s=200, color=bars.patches[0].get_facecolor()
                    if bars.patches else "k", zorder=3,
                    label=f"{obs}: 95th percentile")
+        for x_, lb in zip(pos, labels, strict=True):
+            # a bar left out because every run diverged says so where it would stand
+            if lb in sel and not np.isfinite(sel[lb]["max_angle_after_3s_mean"]):
+                ax.annotate("all diverged", (x_, 0.02), xycoords=("data", "axes fraction"),
+                            rotation=90, ha="center", va="bottom", fontsize=7)
     ax.set_xticks(xs, labels, rotation=30, ha="right")
     ax.set_yscale("log")
     ax.set_ylabel("max |angle - set-point| after 3 s (rad)")
