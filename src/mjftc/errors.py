@@ -27,9 +27,17 @@ class UsageError(MjftcError, ValueError):
 
 
 class DesignInfeasible(MjftcError):
-    """Observer-gain synthesis failed: a precondition, the solver, or the re-verification."""
+    """Observer-gain synthesis failed: a precondition, the solver, or the re-verification.
+
+    ``reason``: "precondition", "infeasible" (proved), "solver" (undecided), "certificate",
+    or None when not said.
+    """
 
     exit_code = 1
+
+    def __init__(self, message: str = "", *, reason: str | None = None):
+        super().__init__(message)
+        self.reason = reason
 
 
 class SimulationDiverged(MjftcError):

@@ -20,11 +20,12 @@ __all__ = ["register", "design_command", "verify_command"]
 
 
 def _load(scenario: str):
-    from ..scenario.assemble import build_system
+    """The scenario, its system and its PartialGenerator (None unless some rate is "?")."""
+    from ..scenario.assemble import build_system_partial
     from ..scenario.schema import resolve_scenario
 
     sc = resolve_scenario(scenario)
-    return sc, build_system(sc)
+    return (sc, *build_system_partial(sc))
 
 
 def design_command(
@@ -38,10 +39,11 @@ def design_command(
     max_decay: Annotated[bool, typer.Option("--max-decay",
                                             help="bisect for the largest alpha")] = False,
 ):
-    """Design observer gains from Theorem 1 (eq. (42)) and write them with their certificate."""
-    from ..design.lmi import design_lmi
+    """Design observer gains from Theorem 1 (eq. (42)), or the variant observer.design names
+    (lmi-mode-independent), and write them with their certificate."""
     from ..design.solvers import solver_name
     from ..report.gains_file import save_gains
+    from ..scenario.design_cache import design_for
 
     with flag_terms("solver"):
         solver_name(solver)
@@ -53,14 +55,12 @@ def design_command(
         raise UsageError("--decay and --max-decay exclude each other; give one")
     if out.exists() and out.is_dir():
         raise UsageError(f"--out {str(out)!r} is a directory; give a file name")
-    sc, system = _load(scenario)
+    sc, system, rates = _load(scenario)
     ob = sc.observer
-    Ts = 1.0 / sc.simulation.control_rate
     with flag_terms("solver", "margin", "decay", errors=(UsageError, DesignInfeasible)):
-        g = design_lmi(system, zeta=ob.zeta, Lambda_scale=ob.lmi_lambda, solver=solver,
+        g = design_for(sc, system, rates, solver=solver,
                        margin=ob.lmi_margin if margin is None else margin,
-                       decay=ob.lmi_decay if decay is None else decay, max_decay=max_decay,
-                       Ts=Ts)
+                       decay=ob.lmi_decay if decay is None else decay, max_decay=max_decay)
     save_gains(g, out)
     d = g.design
     typer.echo(f"wrote {out}: solver {d['solver']} ({d['status']}), "
@@ -81,9 +81,9 @@ def verify_command(
 
     if plot is not None and plot.exists() and not plot.is_dir():
         raise UsageError(f"--plot {str(plot)!r} is a file; give a directory")
-    sc, system = _load(scenario)
+    sc, system, rates = _load(scenario)
     g = load_gains(gains, system)
-    cert = certify(system, g, Ts=1.0 / sc.simulation.control_rate)
+    cert = certify(system, g, Ts=1.0 / sc.simulation.control_rate, rates=rates)
     if plot is not None:
         from ..report.figures import plot_second_moment
 

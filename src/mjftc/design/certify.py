@@ -47,6 +47,9 @@ __all__ = ["Certificate", "ModeCheck", "certify", "ms_operator", "ms_abscissa",
 
 #: mean-square abscissa must be below -MS_MARGIN (1/s) for a certificate
 MS_MARGIN = 1e-6
+#: an unknown rate (1/s) a certificate with "?" entries must cover at least (beyond what a
+#: 1 kHz flight computer could ever see between two samples)
+UNKNOWN_RATE_MIN = 1e6
 #: relative residual allowed in F_i^T Q_i = T_i C_i
 EQ_RTOL = 1e-5
 
@@ -195,6 +198,10 @@ class Certificate:
     Ts: float | None = None
     sampled_ms_radius: float | None = None
     failures: list[str] = field(default_factory=list)
+    #: with partly unknown rates: max eigenvalue of Phi_i at each vertex of the rate term,
+    #: and the total unknown rate (1/s) out of a mode up to which the certificate holds
+    vertex_phi_max: list | None = None
+    unknown_rate_bound: float | None = None
 
     def to_json(self) -> dict:
         def clean(o):
@@ -225,6 +232,12 @@ class Certificate:
                          f"{f(m.equality_residual):>13}")
         lines.append(f"mean-square abscissa of the error dynamics: {self.ms_abscissa:.6g} 1/s "
                      f"(certified needs < {-self.ms_margin:g})")
+        if self.vertex_phi_max is not None:
+            lines.append("unknown rates: max eig Phi over the vertices of the rate term "
+                         f"{max(self.vertex_phi_max):.4g}; holds for every admissible completion"
+                         f" with unknown rates out of a mode summing to < "
+                         f"{self.unknown_rate_bound:.4g} 1/s (mean-square abscissa above: "
+                         "the nominal completion)")
         if self.Ts is not None:
             lines.append(f"sampled (Ts = {self.Ts:g} s) mean-square spectral radius: "
                          f"{self.sampled_ms_radius:.8g}")
@@ -254,7 +267,40 @@ def sampled_ms_radius(Phi: np.ndarray, Pi: np.ndarray, Ts: float) -> float:
     return float(np.max(np.abs(np.linalg.eigvals(_restrict_sym(Op, N, d)))))
 
 
-def certify(system, gains, *, Ts: float | None = None, rho: float | None = None) -> Certificate:
+def _vertex_checks(system, gains, M, P, zeta, rho, rates, failures):
+    """Phi_i at every vertex of the rate term and P_j - P_i <= 0 where pi_ii is unknown
+    (docs/UNKNOWN_RATES.md), recomputed from the error matrices M_i; returns
+    (max eigenvalue per vertex, the unknown-rate bound)."""
+    from .lmi import rate_vertices
+
+    n = system.n
+    out, bound = [], float("inf")
+    for i, (vlist, below) in enumerate(rate_vertices(system, rates)):
+        base = P[i] @ M[i] + M[i].T @ P[i]
+        if gains.O is not None:
+            base[n:, n:] += gains.O[i] / (zeta * rho)
+        worst = -np.inf
+        for terms in vlist:
+            Phi = base + sum((c * P[j] for c, j in terms), np.zeros_like(base))
+            w = float(np.max(np.linalg.eigvalsh((Phi + Phi.T) / 2)))
+            out.append(w)
+            worst = max(worst, w)
+            if w >= 0:
+                failures.append(f"mode {i + 1}: Phi_{i + 1} is not negative definite at a "
+                                f"vertex of the unknown rates (max eigenvalue {w:.3g})")
+        for j in below:
+            D = gains.Q[j] - gains.Q[i]
+            up = float(np.max(np.linalg.eigvalsh((D + D.T) / 2)))
+            if up > 0 and worst < 0:  # Phi + R (Q_j - Q_i) < 0 for R < -worst / up
+                bound = min(bound, -worst / up)
+    if bound < UNKNOWN_RATE_MIN:
+        failures.append(f"P_j - P_i <= 0 (unknown pi_ii) holds only up to an unknown rate of "
+                        f"{bound:.3g} 1/s (< {UNKNOWN_RATE_MIN:g})")
+    return out, bound
+
+
+def certify(system, gains, *, Ts: float | None = None, rho: float | None = None,
+            rates=None) -> Certificate:
     """Check observer gains independently (module docstring).
 
     Parameters
@@ -267,6 +313,10 @@ def certify(system, gains, *, Ts: float | None = None, rho: float | None = None)
     rho : float, optional
         The scalar rho of Lemma 2 / eq. (45) used with O_i in Phi_22; default
         ``gains.design["rho"]`` or 1.
+    rates : PartialGenerator, optional
+        Partly unknown rates: Phi_i is checked at every vertex of the rate term (so the
+        certificate holds for every admissible completion; needs the gains' Q_i), and the
+        mean-square abscissa is that of ``system.generator`` (one completion).
 
     Returns
     -------
@@ -318,6 +368,14 @@ def certify(system, gains, *, Ts: float | None = None, rho: float | None = None)
                 failures.append(f"mode {i + 1}: Phi_{i + 1} of eq. (42) is not negative "
                                 f"definite (max eigenvalue {mc.phi_max_eig:.3g})")
         modes.append(mc)
+    vphi = bound = None
+    if rates is not None:
+        if not have_Q:
+            failures.append("unknown rates: the gains carry no Lyapunov matrices Q_i, so only "
+                            "one completion of the generator can be checked; design them with "
+                            "observer.design = \"lmi\" or \"lmi-mode-independent\"")
+        else:
+            vphi, bound = _vertex_checks(system, gains, M, P, zeta, rho, rates, failures)
     a = ms_abscissa(M, Pi)
     if not a < -MS_MARGIN:
         failures.append(f"mean-square abscissa {a:.4g} 1/s is not < {-MS_MARGIN:g}: the error "
@@ -328,4 +386,5 @@ def certify(system, gains, *, Ts: float | None = None, rho: float | None = None)
         if not srad < 1.0:
             failures.append(f"sampled error map (Ts = {Ts:g} s) has mean-square spectral radius "
                             f"{srad:.6g} >= 1; the gains are too fast for the sample rate")
-    return Certificate(not failures, a, MS_MARGIN, zeta, modes, Ts, srad, failures)
+    return Certificate(not failures, a, MS_MARGIN, zeta, modes, Ts, srad, failures, vphi,
+                       bound)

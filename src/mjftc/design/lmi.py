@@ -120,7 +120,23 @@ def check_preconditions(system) -> None:
                 "\"poles\", which needs only observability of the augmented pair")
 
 
-def _build(system, zeta, margin, rho, nonlinearity):
+def rate_vertices(system, rates=None, common: bool = False):
+    """Per mode i: (vertices, below) of the rate term sum_j pi_ij P_j (docs/UNKNOWN_RATES.md).
+
+    A vertex is a list of (coefficient, j); the Lyapunov inequality must hold at each one.
+    ``below`` lists the j with P_j - P_i <= 0. Exact generator: one vertex, the row itself.
+    ``common`` (one Lyapunov matrix): the rate term is sum_j pi_ij P = 0 for every generator.
+    """
+    N = system.n_modes
+    if common:
+        return [([[]], []) for _ in range(N)]
+    if rates is not None:
+        return [rates.vertices(i) for i in range(N)]
+    Pi = system.generator.Pi
+    return [([[(float(Pi[i, j]), j) for j in range(N)]], []) for i in range(N)]
+
+
+def _build(system, zeta, margin, rho, nonlinearity, rates=None, common=False):
     import cvxpy as cp
 
     N, n, p, r, m = system.n_modes, system.n, system.p, system.r, system.m
@@ -131,11 +147,16 @@ def _build(system, zeta, margin, rho, nonlinearity):
     # back after the solve (T = T~ / s, O = O~ / s^2).
     s = 1.0 / max(max(np.linalg.norm(F[i], 2) for i in range(N)), 1e-300)
     F = s * F
-    Pi = system.generator.Pi
+    verts = rate_vertices(system, rates, common)
     alpha = cp.Parameter(nonneg=True, name="alpha")
-    Q = [cp.Variable((n, n), symmetric=True, name=f"Q{i + 1}") for i in range(N)]
-    Y = [cp.Variable((n, p), name=f"Y{i + 1}") for i in range(N)]
-    T = [cp.Variable((r, p), name=f"T{i + 1}") for i in range(N)]
+    if common:  # one Lyapunov matrix and one gain set for every mode
+        Q = [cp.Variable((n, n), symmetric=True, name="Q")] * N
+        Y = [cp.Variable((n, p), name="Y")] * N
+        T = [cp.Variable((r, p), name="T")] * N
+    else:
+        Q = [cp.Variable((n, n), symmetric=True, name=f"Q{i + 1}") for i in range(N)]
+        Y = [cp.Variable((n, p), name=f"Y{i + 1}") for i in range(N)]
+        T = [cp.Variable((r, p), name=f"T{i + 1}") for i in range(N)]
     O = [cp.Variable((r, r), symmetric=True, name=f"O{i + 1}") for i in range(N)]
     nl = nonlinearity
     k = cp.Variable(N, nonneg=True, name="k") if nl is not None else None
@@ -144,26 +165,37 @@ def _build(system, zeta, margin, rho, nonlinearity):
     Phis = []
     for i in range(N):
         QA = Q[i] @ A[i] - Y[i] @ C[i]  # Q_i (A_i - L_i C_i)
-        P11 = QA + QA.T + sum(Pi[i, j] * Q[j] for j in range(N)) + 2 * alpha * Q[i]
         P12 = (1 - 1 / zeta) * Q[i] @ F[i] - QA.T @ F[i]
         FQF = F[i].T @ Q[i] @ F[i]
         P22 = -(FQF + FQF.T) + O[i] / (zeta * rho)
-        if nl is None:
-            Phi = cp.bmat([[P11, P12], [P12.T, P22]])
-        else:
-            P11 = P11 + k[i] * np.asarray(nl.M_f, float) + nl.a_f * mm[i] * np.eye(n)
-            P13 = Q[i] @ B[i] + (nl.b_f * mm[i] - k[i]) / 2 * B[i]
-            P23 = -F[i].T @ Q[i] @ B[i]
-            P33 = -mm[i] * np.eye(m)
-            Phi = cp.bmat([[P11, P12, P13], [P12.T, P22, P23], [P13.T, P23.T, P33]])
+        vlist, below = verts[i]
+        for terms in vlist:  # the inequality at every vertex of the rate term
+            P11 = QA + QA.T + 2 * alpha * Q[i]
+            for c, j in terms:
+                if c != 0.0:
+                    P11 = P11 + c * Q[j]
+            if nl is None:
+                Phi = cp.bmat([[P11, P12], [P12.T, P22]])
+            else:
+                P11 = P11 + k[i] * np.asarray(nl.M_f, float) + nl.a_f * mm[i] * np.eye(n)
+                P13 = Q[i] @ B[i] + (nl.b_f * mm[i] - k[i]) / 2 * B[i]
+                P23 = -F[i].T @ Q[i] @ B[i]
+                P33 = -mm[i] * np.eye(m)
+                Phi = cp.bmat([[P11, P12, P13], [P12.T, P22, P23], [P13.T, P23.T, P33]])
+            Phi = (Phi + Phi.T) / 2
+            Phis.append(Phi)
+            cons.append(Phi << -margin * np.eye(Phi.shape[0]))
+        for j in below:  # an unknown pi_ij (diagonal unknown) may be arbitrarily large
+            cons.append(Q[j] - Q[i] << 0)
+        if nl is not None:
             cons.append(mm[i] >= margin)
-        Phi = (Phi + Phi.T) / 2
-        Phis.append(Phi)
-        d = Phi.shape[0]
-        cons += [Q[i] >> np.eye(n), O[i] >> margin * np.eye(r),
-                 Phi << -margin * np.eye(d),
-                 F[i].T @ Q[i] == T[i] @ C[i]]
-    obj = cp.Minimize(sum(cp.trace(Q[i]) + cp.norm(Y[i], "fro") for i in range(N)) / n)
+        if not common or i == 0:
+            cons += [Q[i] >> np.eye(n), F[i].T @ Q[i] == T[i] @ C[i]]
+        elif not (np.array_equal(F[i], F[0]) and np.array_equal(C[i], C[0])):
+            cons.append(F[i].T @ Q[i] == T[i] @ C[i])
+        cons.append(O[i] >> margin * np.eye(r))
+    nq = 1 if common else N
+    obj = cp.Minimize(sum(cp.trace(Q[i]) + cp.norm(Y[i], "fro") for i in range(nq)) / n)
     prob = cp.Problem(obj, cons)
     return prob, alpha, Q, Y, T, O, k, mm, Phis, s
 
@@ -171,7 +203,8 @@ def _build(system, zeta, margin, rho, nonlinearity):
 def design_lmi(system, *, zeta: float, Lambda_scale: float = 1.0, solver: str = "clarabel",
                margin: float = 1e-3, decay: float = 0.0, max_decay: bool = False,
                rho: float = 1.0, nonlinearity: Nonlinearity | None = None,
-               Ts: float | None = None) -> ObserverGains:
+               Ts: float | None = None, rates=None,
+               mode_independent: bool = False) -> ObserverGains:
     """Gains L_i, T_i, Lambda from Theorem 1 (eq. (42)) in the reading of the module docstring.
 
     Parameters
@@ -195,6 +228,14 @@ def design_lmi(system, *, zeta: float, Lambda_scale: float = 1.0, solver: str = 
         Keep the e_f block with these constants (default: e_f = 0, f known).
     Ts : float, optional
         Sample time used for the sampled-data part of the certificate.
+    rates : PartialGenerator, optional
+        Partly unknown transition rates (:mod:`mjftc.model.partial_rates`): the LMIs are
+        imposed at every vertex of the rate term, so they hold for every admissible
+        completion (docs/UNKNOWN_RATES.md); ``system.generator`` is then one completion.
+    mode_independent : bool
+        ``observer.design = "lmi-mode-independent"``: one Q, L, T for every mode (a common
+        Lyapunov matrix), so sum_j pi_ij Q = 0 and the gains are certified for any
+        generator (docs/UNKNOWN_RATES.md).
 
     Returns
     -------
@@ -207,16 +248,24 @@ def design_lmi(system, *, zeta: float, Lambda_scale: float = 1.0, solver: str = 
     UsageError
         Bad arguments, unknown or missing solver.
     DesignInfeasible
-        A precondition fails, the solver does not return "optimal", or the certificate fails.
+        A precondition fails, the solver does not return "optimal", or the certificate fails;
+        ``reason`` says which: "precondition", "infeasible" (the solver proved the LMIs have
+        no solution), "solver" (it failed to decide) or "certificate".
     """
     from .certify import certify
 
     _check_args(margin=margin, decay=decay, Lambda_scale=Lambda_scale, zeta=zeta, rho=rho)
     cvx_name = solver_name(solver)
-    check_preconditions(system)
+    try:
+        check_preconditions(system)
+    except DesignInfeasible as exc:
+        exc.reason = "precondition"
+        raise
     t_all = time.perf_counter()
     prob, alpha, Q, Y, T, O, k, mm, Phis, fscale = _build(
-        system, float(zeta), float(margin), float(rho), nonlinearity)
+        system, float(zeta), float(margin), float(rho), nonlinearity, rates, mode_independent)
+    what = ("mode-independent LMIs (one Q, L, T for all modes)" if mode_independent
+            else "Theorem 1 LMIs (eq. (42))")
     used = cvx_name
 
     def attempt(a, fallback=True):
@@ -224,7 +273,9 @@ def design_lmi(system, *, zeta: float, Lambda_scale: float = 1.0, solver: str = 
         alpha.value = float(a)
         st, dt = solve(prob, cvx_name)
         used = cvx_name
-        if fallback and st != "optimal" and cvx_name == "CLARABEL" and "SCS" in installed():
+        # Clarabel's "infeasible" comes with a certificate of infeasibility: no retry then
+        if fallback and st not in ("optimal", "infeasible") and cvx_name == "CLARABEL" \
+                and "SCS" in installed():
             st2, dt2 = solve(prob, "SCS")
             if st2 == "optimal":
                 used = "SCS"
@@ -236,23 +287,21 @@ def design_lmi(system, *, zeta: float, Lambda_scale: float = 1.0, solver: str = 
 
     solve_time = 0.0
     if max_decay:
-        a_used, sol, solve_time = largest_decay(attempt, take, lambda: used)
+        a_used, sol, solve_time = largest_decay(attempt, take, lambda: used, what)
         status = "optimal"
     else:
         st, dt = attempt(decay)
         solve_time += dt
         if st != "optimal":
-            raise DesignInfeasible(
-                f"Theorem 1 LMIs (eq. (42)) with margin {margin:g} and decay {decay:g} 1/s: "
-                f"solver {used} returned status {st!r}; try a smaller `decay` or `margin`, "
-                "or observer.design = \"poles\"")
+            raise infeasible(what, used, st, f"with margin {margin:g} and decay {decay:g} 1/s")
         a_used, status = float(decay), st
         sol = take()
     Qv, Yv, Tv, Ov, kv, mv, phimax = sol
     Qv, L, Tv, Ov = _gains_of(system, Qv, Yv, Tv, Ov, fscale)
     lam = _lambda_rule(system, Qv, zeta, Lambda_scale)
     Lam = lam * np.eye(system.r)
-    design = {"method": "lmi", "theorem": "Theorem 1, eq. (42), reading of mjftc.design.lmi",
+    method = "lmi-mode-independent" if mode_independent else "lmi"
+    design = {"method": method, "theorem": "Theorem 1, eq. (42), reading of mjftc.design.lmi",
               "solver": used.lower(), "status": status, "solve_time_s": solve_time,
               "margin": float(margin), "alpha": float(a_used), "max_decay": bool(max_decay),
               "rho": float(rho), "zeta_designed_for": float(zeta),
@@ -260,16 +309,24 @@ def design_lmi(system, *, zeta: float, Lambda_scale: float = 1.0, solver: str = 
               "Lambda_scale": float(Lambda_scale), "lambda": lam,
               "e_f_block": nonlinearity is not None,
               "fault_scale": fscale}
+    if mode_independent:
+        design["any_generator"] = True
+    if rates is not None:
+        design["unknown_rates"] = [[int(i) + 1, int(j) + 1]
+                                  for i, j in zip(*np.nonzero(~rates.known), strict=True)]
     if kv is not None:
         design["k"] = [float(v) for v in kv]
         design["m"] = [float(v) for v in mv]
-    if nonlinearity is None:
+    if nonlinearity is None and rates is None:
         phis = theorem1_phi(system, Qv, L, Tv, Ov, zeta=zeta, rho=rho, alpha=a_used)
         design["phi_max_eig"] = [float(np.max(np.linalg.eigvalsh(P))) for P in phis]
     else:  # of the scaled problem, e_f block included
         design["phi_max_eig"] = [float(v) for v in phimax]
     gains = ObserverGains(L, Tv, Lam, float(zeta), Qv, Ov, design)
-    cert = certify(system, gains, Ts=Ts, rho=rho)
+    cert = certify(system, gains, Ts=Ts, rho=rho, rates=rates)
+    if cert.vertex_phi_max is not None:
+        design["phi_max_eig"] = cert.vertex_phi_max
+        design["unknown_rate_bound"] = cert.unknown_rate_bound
     design["ms_abscissa"] = cert.ms_abscissa
     design["certified"] = cert.certified
     if Ts is not None:
@@ -278,10 +335,26 @@ def design_lmi(system, *, zeta: float, Lambda_scale: float = 1.0, solver: str = 
         design["sampled_ms_radius"] = cert.sampled_ms_radius
     design["total_time_s"] = time.perf_counter() - t_all
     if not cert.certified:
-        raise DesignInfeasible("Theorem 1 LMIs: the solver returned 'optimal' but the independent "
+        raise DesignInfeasible(f"{what}: the solver returned 'optimal' but the independent "
                                "certificate fails: " + "; ".join(cert.failures)
-                               + "; try a larger `margin` or another `solver`")
+                               + "; try a larger `margin` or another `solver`",
+                               reason="certificate")
     return gains
+
+
+def infeasible(what: str, used: str, status: str, where: str = "") -> DesignInfeasible:
+    """The error for a solve that did not return "optimal": a proof of infeasibility is
+    reported as such (``reason = "infeasible"``), anything else as a solver failure."""
+    where = f" {where}" if where else ""
+    if status == "infeasible":
+        return DesignInfeasible(
+            f"{what}{where} are infeasible: solver {used} proved that no solution exists "
+            "(not a numerical failure); try a smaller `decay` or `margin`, a mode-dependent "
+            "design (observer.design = \"lmi\"), or observer.design = \"poles\"",
+            reason="infeasible")
+    return DesignInfeasible(
+        f"{what}{where}: solver {used} failed to decide (status {status!r}); try another "
+        "`solver` or a larger `margin`", reason="solver")
 
 
 def _check_args(*, margin, decay, Lambda_scale, zeta, rho) -> None:

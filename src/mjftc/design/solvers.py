@@ -12,7 +12,7 @@ import warnings
 
 import numpy as np
 
-from ..errors import DesignInfeasible, UsageError
+from ..errors import UsageError
 
 __all__ = ["SOLVERS", "solver_name", "solve", "installed", "snapshot", "largest_decay"]
 
@@ -62,16 +62,17 @@ def snapshot(Q, Y, T, O, k, mm, Phis):
             [float(np.max(np.linalg.eigvalsh(p.value))) for p in Phis])
 
 
-def largest_decay(attempt, snapshot, used):
+def largest_decay(attempt, snapshot, used, what="Theorem 1 LMIs (eq. (42))"):
     """Bisection on alpha for the largest feasible decay: doubling from 1/s, then halving the
     bracket to 1 %. Returns (alpha, the solution's snapshot, solve time)."""
+    from .lmi import infeasible
+
     solve_time = 0.0
     lo, hi = 0.0, 1.0
     st, dt = attempt(0.0)
     solve_time += dt
     if st != "optimal":
-        raise DesignInfeasible(f"Theorem 1 LMIs: solver {used()} status {st!r} even at "
-                               "alpha = 0; the conditions of (42) have no solution")
+        raise infeasible(what, used(), st, "at decay alpha = 0")
     best = snapshot()
     while hi < 1e4:
         st, dt = attempt(hi, fallback=False)

@@ -60,12 +60,14 @@ class FAFEParams(ObserverParams):
     """``[observer]`` with ``law = "fafe"``: the FAFE law (28) and how its gains are made.
 
     ``design``: ``"poles"`` (extended-state pole placement, :mod:`mjftc.design.poles`),
-    ``"lmi"`` (Theorem 1) or ``"file"`` (``gains_file``).
+    ``"lmi"`` (Theorem 1), ``"lmi-mode-independent"`` (one gain set from a common Lyapunov
+    matrix, certified for any generator; for ``mode_information = "unknown"``) or ``"file"``
+    (``gains_file``).
     """
 
     law: Literal["fafe"] = "fafe"
     zeta: float = Field(1.0, ge=0, description="s, FAFE derivative weight (Section 4: 1)")
-    design: Literal["poles", "lmi", "file"] = "poles"
+    design: Literal["poles", "lmi", "lmi-mode-independent", "file"] = "poles"
     gains_file: str | None = None
     poles: list[float] | None = Field(None, description="1/s, n + r augmented error poles")
     Lambda: float = Field(1.0, gt=0, description="scale of Lambda = Lambda * I")

@@ -16,20 +16,43 @@ from ..errors import ScenarioError
 from ..estimation.fafe import OBSERVERS
 from ..estimation.gains import ObserverGains
 from ..model.markov import Generator, ModePath, run_rng
+from ..model.partial_rates import PartialGenerator, first_unknown, has_unknown
 from ..model.plants import PLANTS
 from ..model.signals import SignalSet, compile_signals
 from ..model.system import MarkovJumpSystem, SecondOrderForm
-from .design_cache import cache_get, cache_put, design_cached, design_key
+from .design_cache import LMI_DESIGNS, cache_get, cache_put, design_cached, design_key
 from .gains_file import load_gains
 from .schema import Scenario
 
-__all__ = ["Problem", "build_problem", "build_system"]
+__all__ = ["Problem", "build_problem", "build_system", "build_system_partial"]
 
 
 def build_system(sc: Scenario) -> MarkovJumpSystem:
-    """The MarkovJumpSystem of a scenario (validates the generator and the plant section)."""
+    """The MarkovJumpSystem of a scenario (validates the generator and the plant section).
+
+    A generator with ``"?"`` entries is refused here (one line naming the entry): what
+    samples mode paths needs every rate; ``design`` and ``verify`` use
+    :func:`build_system_partial`.
+    """
+    where = first_unknown(sc.markov.generator)
+    if where is not None:
+        PartialGenerator(sc.markov.generator)  # a row that cannot be a generator first
+        i, j = where
+        raise ScenarioError(
+            f"markov.generator[{i}][{j}] = '?': this command samples mode paths and needs "
+            "every rate; give a number there (only 'mjftc design' and 'mjftc verify' accept "
+            "unknown rates: they hold for every admissible completion)")
     gen = Generator(sc.markov.generator, field="markov.generator")
     return PLANTS.get(sc.plant.kind).system(sc.plant, gen)
+
+
+def build_system_partial(sc: Scenario) -> tuple[MarkovJumpSystem, PartialGenerator | None]:
+    """The system and, when the generator has ``"?"`` entries, its :class:`PartialGenerator`
+    (the system then carries the nominal completion, :meth:`PartialGenerator.nominal`)."""
+    if not has_unknown(sc.markov.generator):
+        return build_system(sc), None
+    rates = PartialGenerator(sc.markov.generator)
+    return PLANTS.get(sc.plant.kind).system(sc.plant, rates.nominal()), rates
 
 
 @dataclass
@@ -137,7 +160,7 @@ def _gains(sc: Scenario, system: MarkovJumpSystem) -> ObserverGains:
     if ob.design == "file":
         g = load_gains(sc.resolve_path(ob.gains_file), system)
         return g if zeta == ob.zeta else g.with_zeta(zeta)
-    if ob.design == "lmi":
+    if ob.design in LMI_DESIGNS:
         g = design_cached(sc, system)
         return g if zeta == ob.zeta else g.with_zeta(zeta)
     key = design_key(sc, "poles")

@@ -17,9 +17,13 @@ from pathlib import Path
 
 from ..estimation.gains import ObserverGains, gains_from_json
 
-__all__ = ["design_key", "cache_get", "cache_put", "cache_dir", "design_cached"]
+__all__ = ["design_key", "cache_get", "cache_put", "cache_dir", "design_cached", "LMI_DESIGNS",
+           "design_for"]
 
 VERSION = 1
+
+#: the values of observer.design that :func:`design_for` solves LMIs for
+LMI_DESIGNS = ("lmi", "lmi-mode-independent")
 
 
 def cache_dir() -> Path:
@@ -62,15 +66,28 @@ def design_cached(scenario, system) -> ObserverGains:
     file is loaded and re-certified before use, and redesigned if it fails.
     """
     from ..design.certify import certify
-    from ..design.lmi import CACHE_VERSION, design_lmi
+    from ..design.lmi import CACHE_VERSION
 
-    ob = scenario.observer
     Ts = 1.0 / scenario.simulation.control_rate
-    key = design_key(scenario, "lmi", {"v": CACHE_VERSION})
+    key = design_key(scenario, scenario.observer.design, {"v": CACHE_VERSION})
     g = cache_get(key, system)
     if g is not None and certify(system, g, Ts=Ts).certified:
         return g
-    g = design_lmi(system, zeta=ob.zeta, Lambda_scale=ob.lmi_lambda, margin=ob.lmi_margin,
-                   decay=ob.lmi_decay, max_decay=ob.lmi_max_decay and not ob.lmi_decay, Ts=Ts)
+    g = design_for(scenario, system)
     cache_put(key, g)
     return g
+
+
+def design_for(scenario, system, rates=None, **overrides):
+    """The LMI design ``observer.design`` names (``"lmi"`` for any other value), with the
+    scenario's observer settings; ``overrides`` replace design_lmi's keywords (the CLI's
+    --solver, --margin, ...)."""
+    from ..design.lmi import design_lmi
+
+    ob = scenario.observer
+    kw = dict(zeta=ob.zeta, Lambda_scale=ob.lmi_lambda, margin=ob.lmi_margin,
+              decay=ob.lmi_decay, max_decay=ob.lmi_max_decay and not ob.lmi_decay,
+              Ts=1.0 / scenario.simulation.control_rate, rates=rates,
+              mode_independent=ob.design == "lmi-mode-independent")
+    kw.update(overrides)
+    return design_lmi(system, **kw)

@@ -43,12 +43,30 @@ Matrix = list[list[float]]
 
 
 class Markov(Strict):
-    """The mode process: generator Pi (row i = from mode i, rows sum to 0), eq. (52)."""
+    """The mode process: generator Pi (row i = from mode i, rows sum to 0), eq. (52).
 
-    generator: Matrix = Field(default_factory=lambda: [
+    An entry may be ``"?"`` (a rate that is not known, the diagonal too;
+    :mod:`mjftc.model.partial_rates`): ``design`` and ``verify`` then hold for every
+    admissible completion; commands that sample mode paths refuse it.
+    """
+
+    generator: list[list[float | Literal["?"]]] = Field(default_factory=lambda: [
         [-0.36, 0.16, 0.16, 0.04], [0.64, -0.84, 0.16, 0.04],
         [0.64, 0.16, -0.84, 0.04], [0.64, 0.16, 0.16, -0.96]])
     initial_mode: int = Field(1, description="1-based")
+
+    @field_validator("generator", mode="before")
+    @classmethod
+    def _unknown_only(cls, v):
+        """"?" is the one string a generator entry may be (not "0.5": write numbers)."""
+        for i, row in enumerate(v if isinstance(v, list) else []):
+            for j, x in enumerate(row if isinstance(row, list) else []):
+                if isinstance(x, str) and x != "?":
+                    raise ValueError(f"entry [{i + 1}][{j + 1}] = {x!r}: a rate is a number, "
+                                     "or \"?\" when it is not known")
+                if isinstance(x, bool):
+                    raise ValueError(f"entry [{i + 1}][{j + 1}] = {x!r}: a rate is a number")
+        return v
 
     @field_validator("generator")
     @classmethod
