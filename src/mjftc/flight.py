@@ -80,7 +80,7 @@ class FlightComputer:
         self.system = pb.system
         self.Ts = pb.Ts
         self.observer = OBSERVERS.get(sc.observer.law)(pb.system, pb.gains, pb.Ts)
-        self.controller = pb.controller
+        self.controller = pb.controller.fresh(pb.Ts)
         self.params = (pb.param_values.copy() if params is None
                        else np.asarray(params, float).copy())
         self.reset()
@@ -94,6 +94,7 @@ class FlightComputer:
         pb = self.problem
         self.observer.reset(pb.xhat0 if xhat0 is None else xhat0,
                             pb.ghat0 if ghat0 is None else ghat0)
+        self.controller.reset()
         self.xhat, self.ghat, self.u = self.observer.xhat.copy(), None, None
 
     def known_input(self, t: float) -> np.ndarray:

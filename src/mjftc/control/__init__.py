@@ -7,5 +7,7 @@ from .base import CONTROLLERS, ControllerLaw, ControllerParams, ReachingGains, a
 #: the laws that come with mjftc (one compiled kernel serves them all)
 PACKAGED: tuple[str, ...] = CONTROLLERS.names()
 
+from . import nftsm_st  # noqa: F401, E402  (numpy loop only: not in the kernel's laws)
+
 __all__ = ["CONTROLLERS", "PACKAGED", "ControllerLaw", "ControllerParams", "ReachingGains", "axes",
            "sat"]

@@ -79,6 +79,8 @@ class ControllerLaw(Component):
     Params: ClassVar[type[ControllerParams]]
     #: names of the per-axis numbers the kernel reads (rows of :meth:`kernel_values`)
     kernel_names: ClassVar[tuple[str, ...]] = ()
+    #: False for a law with no kernel code (it runs on the numpy reference loop only)
+    kernel: ClassVar[bool] = True
 
     def __init__(self, params: ControllerParams, second_order: SecondOrderForm, xd):
         self.params = params
@@ -103,6 +105,15 @@ class ControllerLaw(Component):
         lanes, in numba; ``math``, ``abs``, ``min``, ``max`` and ``_spow(x, a)`` (x^a for
         x > 0, vectorisable) are available. Temporary names must not end in ``_<digit>``."""
         raise NotImplementedError
+
+    # ------------------------------------------------------------------ state
+    def fresh(self, Ts: float) -> ControllerLaw:
+        """The law one flight computer runs at period Ts: itself for a memoryless law; a
+        copy with its own state for a law that has some (control/nftsm_st.py)."""
+        return self
+
+    def reset(self) -> None:
+        """Back to the initial state (nothing for a memoryless law)."""
 
     # ------------------------------------------------------------------ reference step
     def step(self, xhat, ghat, mode: int, f=0.0) -> np.ndarray:

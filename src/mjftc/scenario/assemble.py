@@ -129,6 +129,8 @@ class Problem:
         sc = self.scenario
         if not PLANTS.get(sc.plant.kind).kernel:
             return f"plant kind '{sc.plant.kind}' has no kernel code"
+        if not CONTROLLERS.get(sc.controller.law).kernel:
+            return f"controller law '{sc.controller.law}' has no kernel code"
         if sc.sensors.model != "ideal" or sc.sensors.delay_samples:
             return "the kernel has ideal sensors only ([sensors])"
         if sc.mode_information.kind != "known":
