@@ -30,7 +30,9 @@ and ``overshoot_<state>`` (fraction of |x1(0) - x_d|) per attitude axis;
 ``energy``: int ||u||^2 dt (N^2 m^2 s); ``u_peak``: max |u_j| (N m);
 ``chattering``: total variation of u (summed over inputs) per second (N m / s);
 ``chattering_net``: the same for u + f, which removes the known nonlinearity's compensation
-(-f = -5 sin(pi t) in the paper) that dominates the first.
+(-f = -5 sin(pi t) in the paper) that dominates the first;
+``hf_share``: the share of the energy of u - mean(u) above 50 Hz
+(:mod:`mjftc.analysis.chattering`).
 """
 
 from __future__ import annotations
@@ -43,6 +45,7 @@ import numpy as np
 
 from ..errors import UsageError
 from ..scenario.schema import Scenario
+from .chattering import hf_share
 from .metrics import iae, ise, overshoot, rms, settling_time, total_variation
 from .tuning import _apply_tuning, tune_baselines
 
@@ -279,6 +282,8 @@ def variant_metrics(res, q: int = 0) -> dict:
     prm = pb.draw_run(res.seed, int(res.runs[q]))[2]
     f = pb.signals.evaluate("f", t, prm if len(prm) else None)
     m["chattering_net"] = _none(np.sum(total_variation(u + f)) / dur)
+    ok = np.isfinite(u).all(axis=1)
+    m["hf_share"] = _none(hf_share(t[ok], u[ok])) if ok.sum() > 3 else None
     m["settle_band"] = band
     m["horizon"] = T
     return m

@@ -10,6 +10,8 @@ Definitions (all on the recorded uniform grid; NaN samples after a divergence ar
 - tracking error: z1 = x1 - x_d, its Euclidean norm over the axes at each sample.
 - estimation errors: ||x - xhat|| and ||g - ghat|| per sample (and per component).
 - "last 70 %": the window [0.3 T, T] of the horizon T.
+- chattering of u (IADU per second, the share of energy above 50 Hz):
+  :mod:`mjftc.analysis.chattering`.
 """
 
 from __future__ import annotations
@@ -17,6 +19,8 @@ from __future__ import annotations
 import math
 
 import numpy as np
+
+from .chattering import chattering_metrics
 
 __all__ = ["settling_time", "rms", "run_metrics", "overshoot", "iae", "ise",
            "total_variation", "response_time"]
@@ -181,6 +185,7 @@ def batch_metrics(res, keep: dict | None = None) -> dict:
             "fault_rms_last70_per_channel": rms(g[:, late], axis=1),
         },
         "control": {"rms": rms(u, axis=1), "peak": _nanmax(np.abs(u), axis=1)},
+        "chattering": chattering_metrics(t, u),  # analysis/chattering.py
     }
 
 

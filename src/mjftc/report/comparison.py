@@ -58,7 +58,8 @@ def _rows(variants: Sequence[Variant]) -> tuple[list[str], list[list]]:
                  for c in v0.metrics["response"][t0]["per_channel"]]
     cols += ["switch_est_peak", "ss_est_rms", "ss_est_rel"]
     cols += [f"settle_{n}" for n in names] + ["settle_max"] + [f"overshoot_{n}" for n in names]
-    cols += ["z1_late_max", "iae", "ise", "energy", "u_peak", "chattering", "chattering_net"]
+    cols += ["z1_late_max", "iae", "ise", "energy", "u_peak", "chattering", "chattering_net",
+             "hf_share"]
     rows = []
     for v in variants:
         m = v.metrics
@@ -72,6 +73,7 @@ def _rows(variants: Sequence[Variant]) -> tuple[list[str], list[list]]:
         row += [m["overshoot"][n] for n in names]
         row += [m[kk] for kk in ("z1_late_max", "iae", "ise", "energy", "u_peak", "chattering",
                                  "chattering_net")]
+        row.append(m.get("hf_share"))
         rows.append(row)
     return cols, rows
 
@@ -114,7 +116,8 @@ def comparison_md(variants: Sequence[Variant], title: str = "Comparison") -> str
              "`energy` ∫||u||² dt "
              f"[{times_s(squared(uu))}]; `u_peak` [{uu}]; `chattering` TV(u)/s, "
              f"`chattering_net` TV(u + f)/s "
-             f"[{per_s(uu)}]. Definitions: `mjftc.analysis.comparison` docstring.", ""]
+             f"[{per_s(uu)}]; `hf_share` share of u's fluctuation energy above 50 Hz. "
+             "Definitions: `mjftc.analysis.comparison` docstring.", ""]
     lines.append("| " + " | ".join(cols) + " |")
     lines.append("|" + "---|" * len(cols))
     for row in rows:
