@@ -74,15 +74,43 @@ def verify_command(
     as_json: Annotated[bool, typer.Option("--json", help="print the certificate as JSON")] = False,
     plot: Annotated[Path | None, typer.Option(
         help="directory for a PNG of the exact E||eps(t)||^2")] = None,
+    detector_delay: Annotated[float | None, typer.Option(
+        help="certify under a detector of this mean delay tau_d (s): the computer knows only "
+             "the detected mode (default: observer.detector_delay when observer.design = "
+             "lmi-asynchronous)")] = None,
+    false_alarm: Annotated[float | None, typer.Option(
+        help="the detector's false-alarm rate to each wrong mode (1/s; default "
+             "observer.detector_false_alarm)")] = None,
 ):
-    """Certify gains independently: eigenvalues, exact mean-square stability, LMI residuals."""
+    """Certify gains independently: eigenvalues, exact mean-square stability, LMI residuals;
+    with a detector model, exactly under the joint chain (true mode, detected mode)."""
     from ..design.certify import certify
     from ..scenario.gains_file import load_gains
 
     if plot is not None and plot.exists() and not plot.is_dir():
         raise UsageError(f"--plot {str(plot)!r} is a file; give a directory")
+    for name, v, ok in (("--detector-delay", detector_delay, lambda x: x > 0),
+                        ("--false-alarm", false_alarm, lambda x: x >= 0)):
+        if v is not None and not (np.isfinite(v) and ok(v)):
+            raise UsageError(f"{name} {v!r}: must be a finite number "
+                             + ("> 0 (s)" if name == "--detector-delay" else ">= 0 (1/s)"))
     sc, system, rates = _load(scenario)
     g = load_gains(gains, system)
+    _check_kind(sc, g, gains)
+    if detector_delay is not None or false_alarm is not None \
+            or sc.observer.design == "lmi-asynchronous":
+        from ..design.asynchronous import certify_asynchronous
+        from ..errors import ScenarioError
+        from ..scenario.design_cache import detector_of
+
+        if rates is not None:
+            raise ScenarioError("markov.generator has '?' rates: the detector's joint chain "
+                                "needs every rate; give numbers to verify under a detector")
+        acert = certify_asynchronous(system, g, detector_of(sc, detector_delay, false_alarm))
+        typer.echo(acert.dumps() if as_json else acert.table())
+        if not acert.certified:
+            raise typer.Exit(1)
+        return
     cert = certify(system, g, Ts=1.0 / sc.simulation.control_rate, rates=rates)
     if plot is not None:
         from ..report.figures import plot_second_moment
@@ -96,6 +124,20 @@ def verify_command(
         typer.echo(cert.table())
     if not cert.certified:
         raise typer.Exit(1)
+
+
+def _check_kind(sc, g, path) -> None:
+    """Gains of another LMI design kind than the scenario's observer.design: one line."""
+    from ..errors import GainsError
+    from ..scenario.design_cache import LMI_DESIGNS
+
+    want = sc.observer.design
+    got = g.design.get("method") if isinstance(g.design, dict) else None
+    if want in LMI_DESIGNS and want != "lmi" and got in LMI_DESIGNS and got != want:
+        raise GainsError(f"{path}: design.method = {got!r}, but the scenario's observer.design "
+                         f"= {want!r}: gains of another design kind; design them for this "
+                         "scenario with 'mjftc design', or set observer.design to the gains' "
+                         "kind (or 'file')")
 
 
 def register(app: typer.Typer) -> None:

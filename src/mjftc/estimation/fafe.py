@@ -61,13 +61,16 @@ class FAFEParams(ObserverParams):
 
     ``design``: ``"poles"`` (extended-state pole placement, :mod:`mjftc.design.poles`),
     ``"lmi"`` (Theorem 1), ``"lmi-mode-independent"`` (one gain set from a common Lyapunov
-    matrix, certified for any generator; for ``mode_information = "unknown"``) or ``"file"``
-    (``gains_file``).
+    matrix, certified for any generator; for ``mode_information = "unknown"``),
+    ``"lmi-asynchronous"`` (gains per detected mode for a detector of mean delay
+    ``detector_delay`` and false-alarm rate ``detector_false_alarm``;
+    :mod:`mjftc.design.asynchronous`) or ``"file"`` (``gains_file``).
     """
 
     law: Literal["fafe"] = "fafe"
     zeta: float = Field(1.0, ge=0, description="s, FAFE derivative weight (Section 4: 1)")
-    design: Literal["poles", "lmi", "lmi-mode-independent", "file"] = "poles"
+    design: Literal["poles", "lmi", "lmi-mode-independent", "lmi-asynchronous",
+                    "file"] = "poles"
     gains_file: str | None = None
     poles: list[float] | None = Field(None, description="1/s, n + r augmented error poles")
     Lambda: float = Field(1.0, gt=0, description="scale of Lambda = Lambda * I")
@@ -76,6 +79,11 @@ class FAFEParams(ObserverParams):
     lmi_max_decay: bool = Field(True, description="design = 'lmi': maximise the decay rate")
     lmi_lambda: float = Field(1000.0, gt=0, description="design = 'lmi': fastest fault-channel "
                               "rate Lambda_scale (1/s) that sets Lambda (design/lmi.py)")
+    detector_delay: float | None = Field(None, gt=0, description="s, design = "
+                                         "'lmi-asynchronous': mean detection delay tau_d "
+                                         "(default: mode_information.delay)")
+    detector_false_alarm: float = Field(0.0, ge=0, description="1/s, design = "
+                                        "'lmi-asynchronous': rate of reporting each wrong mode")
 
     @model_validator(mode="after")
     def _file(self):

@@ -18,12 +18,12 @@ from pathlib import Path
 from ..estimation.gains import ObserverGains, gains_from_json
 
 __all__ = ["design_key", "cache_get", "cache_put", "cache_dir", "design_cached", "LMI_DESIGNS",
-           "design_for"]
+           "design_for", "detector_of"]
 
 VERSION = 1
 
 #: the values of observer.design that :func:`design_for` solves LMIs for
-LMI_DESIGNS = ("lmi", "lmi-mode-independent")
+LMI_DESIGNS = ("lmi", "lmi-mode-independent", "lmi-asynchronous")
 
 
 def cache_dir() -> Path:
@@ -71,8 +71,14 @@ def design_cached(scenario, system) -> ObserverGains:
     Ts = 1.0 / scenario.simulation.control_rate
     key = design_key(scenario, scenario.observer.design, {"v": CACHE_VERSION})
     g = cache_get(key, system)
-    if g is not None and certify(system, g, Ts=Ts).certified:
-        return g
+    if g is not None:
+        if scenario.observer.design == "lmi-asynchronous":
+            from ..design.asynchronous import certify_asynchronous
+
+            if certify_asynchronous(system, g, detector_of(scenario)).certified:
+                return g
+        elif certify(system, g, Ts=Ts).certified:
+            return g
     g = design_for(scenario, system)
     cache_put(key, g)
     return g
@@ -90,4 +96,35 @@ def design_for(scenario, system, rates=None, **overrides):
               Ts=1.0 / scenario.simulation.control_rate, rates=rates,
               mode_independent=ob.design == "lmi-mode-independent")
     kw.update(overrides)
+    if ob.design == "lmi-asynchronous":
+        from ..design.asynchronous import design_asynchronous
+
+        if rates is not None:
+            from ..errors import ScenarioError
+
+            raise ScenarioError("observer.design = 'lmi-asynchronous' with '?' rates in "
+                                "markov.generator: not supported (the detector's joint "
+                                "chain needs every rate); give numbers, or use 'lmi'")
+        for k in ("rates", "mode_independent"):
+            kw.pop(k)
+        return design_asynchronous(system, detector_of(scenario), **kw)
     return design_lmi(system, **kw)
+
+
+def detector_of(scenario, delay: float | None = None, false_alarm: float | None = None):
+    """The :class:`~mjftc.model.detector.DetectorModel` of a scenario: ``delay`` or
+    observer.detector_delay or, for mode_information kind 'delayed', its delay as the mean;
+    ScenarioError (one line) when none is given."""
+    from ..errors import ScenarioError
+    from ..model.detector import DetectorModel
+
+    ob, mi = scenario.observer, scenario.mode_information
+    tau = delay if delay is not None else getattr(ob, "detector_delay", None)
+    if tau is None and mi.kind == "delayed" and mi.delay > 0:
+        tau = mi.delay
+    if tau is None:
+        raise ScenarioError("observer.detector_delay: not given; the asynchronous design and "
+                            "certificate need the detector's mean delay tau_d (s): set it, or "
+                            "mode_information kind = 'delayed' with delay > 0")
+    fa = false_alarm if false_alarm is not None else getattr(ob, "detector_false_alarm", 0.0)
+    return DetectorModel(float(tau), float(fa), field="observer.detector_delay")
