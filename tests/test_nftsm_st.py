@@ -93,7 +93,27 @@ def test_each_flight_computer_has_its_own_integrator():
     a.reset()
     assert np.all(a.controller.w == 0)
     assert pb.controller.Ts is None  # the problem's own law is never stepped
-    assert pb.reference_only == "controller law 'nftsm-st' has no kernel code"
+
+
+def test_kernel_equals_numpy_reference_loop():
+    """The one kernel test of the law (its own structure: PACKAGED laws + nftsm-st, compiled
+    once): the compiled kernel, with the integrator w in its work array, and the numpy
+    loop (FlightComputer) agree to 1e-9 on every recorded quantity, with mode switches."""
+    from mjftc.api import prepare
+    from mjftc.sim.engine import simulate_problem
+    from mjftc.sim.reference import reference_run
+
+    d = resolve_scenario("paper").model_dump(mode="json", exclude={"base_dir"})
+    d["controller"] = {"law": "nftsm-st", "epsilon": 30.0}
+    sc, pb = prepare(scenario_from_dict(d, "st"), horizon=2.5, seed=4)
+    assert pb.reference_only is None
+    res = simulate_problem(pb, seed=4, runs=3, engine="kernel")
+    assert sum(p.n_switches for p in res.paths) > 0
+    for q in range(3):
+        ref = reference_run(pb, 4, q)
+        np.testing.assert_array_equal(res.mode[q], ref.mode)
+        for k in ("x", "xhat", "g", "ghat", "u"):
+            assert np.max(np.abs(getattr(res, k)[q] - getattr(ref, k))) < 1e-9, k
 
 
 def test_sign_term_refused():

@@ -81,6 +81,9 @@ class ControllerLaw(Component):
     kernel_names: ClassVar[tuple[str, ...]] = ()
     #: False for a law with no kernel code (it runs on the numpy reference loop only)
     kernel: ClassVar[bool] = True
+    #: True for a law with one state per axis in the kernel: its ``emit`` reads ``cs_{a}``
+    #: (zero at the first sample) and assigns the next sample's value to it
+    kernel_state: ClassVar[bool] = False
 
     def __init__(self, params: ControllerParams, second_order: SecondOrderForm, xd):
         self.params = params

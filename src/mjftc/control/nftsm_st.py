@@ -32,9 +32,10 @@ alpha sig(s_k)^(1/2) + epsilon s_k - w_k enters u_k, then w_{k+1} = w_k - Ts bet
 (explicit Euler: the integrator is the computer's own state). The sampled ST keeps
 |s| = O(Ts^2) and |s'| = O(Ts) (Levant's accuracy), instead of O(Ts) for a sign term.
 
-The law has state (w per axis): :meth:`fresh` gives each flight computer its own copy. The
-compiled kernel has no controller state yet, so scenarios with this law run on the numpy
-reference loop (``Problem.reference_only`` says so).
+The law has state (w per axis): :meth:`fresh` gives each flight computer its own copy; in
+the compiled kernel it is the row ``CS`` of the work array (``kernel_state``), zero at the
+first sample. The law is not among the kernel's packaged laws (``control.PACKAGED``), so
+adding it changed no other kernel: a scenario with it compiles its own structure once.
 """
 
 from __future__ import annotations
@@ -50,6 +51,16 @@ from .base import CONTROLLERS, axes
 from .nftsm import NFTSM, NFTSMParams, _sig
 
 __all__ = ["NFTSMST", "NFTSMSTParams", "moreno_osorio_beta", "super_twisting_gains"]
+
+
+#: |s| at or below it counts as s = 0 for the integrator's sign: the kernel's fractional
+#: powers of an exact zero (|z| + _TINY)^a return a denormal-sized number, not 0, and the
+#: numpy reference must take the same branch at the first sample (s = 0 when xhat = x_d)
+SIGN_ZERO = 1e-200
+
+
+def _sign(s):
+    return np.where(s > SIGN_ZERO, 1.0, np.where(s < -SIGN_ZERO, -1.0, 0.0))
 
 
 def moreno_osorio_beta(alpha: float, L: float, delta1: float = 0.0) -> float:
@@ -100,9 +111,9 @@ class NFTSMST(NFTSM):
 
     name = "nftsm-st"
     Params = NFTSMSTParams
-    summary = "NFTSM surface with a super-twisting reaching law (chattering-free; numpy loop)"
-    #: no kernel code: the law has state (w) and the kernel has no controller state yet
-    kernel: ClassVar[bool] = False
+    summary = "NFTSM surface with a super-twisting reaching law (chattering-free)"
+    kernel_names = (*NFTSM.kernel_names, "sta", "stb")
+    kernel_state: ClassVar[bool] = True
 
     def __init__(self, params, second_order, xd):
         super().__init__(params, second_order, xd)
@@ -148,13 +159,25 @@ class NFTSMST(NFTSM):
         if self.Ts is None:
             raise RuntimeError("nftsm-st: call fresh(Ts) first (the flight computer does)")
         u = super().step(xhat, ghat, mode, f)
-        self.w = self.w - self.Ts * self.beta * np.sign(self._s)
+        self.w = self.w - self.Ts * self.beta * _sign(self._s)
         return u
+
+    def kernel_values(self) -> np.ndarray:
+        return np.vstack([super().kernel_values(), np.full((2, self.k), 0.0)
+                          + np.array([[self.alpha], [self.beta]])])
 
     @classmethod
     def emit(cls, a, v):
-        raise NotImplementedError("nftsm-st has no kernel code (controller state)")
-
-    @classmethod
-    def code_id(cls) -> str:
-        return "nftsm-st (numpy only)"
+        """The NFTSM's lines with the super-twisting reaching term; ``cs_{a}`` is w."""
+        lines = NFTSM.emit(a, v)
+        z1d = f"z1d_{a}"
+        head = lines[:-2]  # everything up to the reaching term (s, reg, core, fast)
+        assert lines[-2].startswith("vv = ") and lines[-1].startswith(f"ad_{a} = ")
+        return head + [
+            f"vv = -({v('k2')} / {v('pq')}) * (core * fast + reg * ({v('sta')} * "
+            f"math.copysign(math.sqrt(abs(sm)), sm) + {v('eps')} * sm - cs_{a}))",
+            f"ad_{a} = vv - {v('chi')} * {z1d}",
+            # w_{k+1} = w_k - Ts beta sign(s_k), sign 0 within SIGN_ZERO (see _sign)
+            f"cs_{a} = cs_{a} - Ts * {v('stb')} * (1.0 if sm > {SIGN_ZERO!r} else "
+            f"(-1.0 if sm < -{SIGN_ZERO!r} else 0.0))",
+        ]

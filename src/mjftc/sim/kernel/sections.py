@@ -43,6 +43,9 @@ def rows(st) -> tuple[dict, dict]:
                        ("FRC", 3 * n), ("Z1", kk), ("Z1D", kk)):
         w[name] = o
         o += max(size, 0)
+    if any(law.kernel_state for law in _law_classes(st)):
+        w["CS"] = o  # the control law's state per axis (control/nftsm_st.py), zero at start
+        o += kk
     w["NROWS"] = max(o, 1)
     ml = {}
     o = 0
@@ -190,9 +193,13 @@ def control(st, w, ml) -> Emit:
         e("for q in range(nl):", 1)
         _load(e, 2, w, ("XH", "xh", n), ("GH", "gh", r), ("FK", "fk", m), ("Z1", "z1", kk),
               ("Z1D", "z1d", kk))
+        if law.kernel_state:  # the law reads cs_a and leaves its next value there
+            _load(e, 2, w, ("CS", "cs", kk))
         for a in range(kk):
             for ln in law.emit(a, lambda nm, a=a: f"v_{nm}_{a}"):
                 e(ln, 2)
+            if law.kernel_state:
+                e(f"{_w(w, 'CS', a)} = cs_{a}", 2)
             terms = []
             for j in range(kk):
                 terms.append(_term(st, ml, "A21", a, j, f"xh_{j}"))
