@@ -6,11 +6,12 @@ reference loop (mode information other than "known" is reference-only), seed 1, 
 0..R-1 (``--runs``, default 6), horizon 10 s. Cells: Theorem 1 ("lmi") vs
 "lmi-mode-independent" vs "lmi-asynchronous" (tau_d = the delay; not for "unknown") with
 the NFTSM; and NFTSM vs NFTSM-ST with Theorem 1's gains. Metrics per run: RMS ||z1|| over
-the last 70 % (rad), RMS ||g - ghat|| / RMS ||g|| over the last 70 %, IADU (N m/s), and
+the last 70 % (rad), RMS ||g - ghat|| over the last 70 % (the fault unit) and divided by
+RMS ||g|| there (meaningless where g is nearly 0 late, as in qdrone-rotors), IADU, and
 the exact mean-square abscissa of the design's error dynamics (1/s; under the detector
 model for the asynchronous gains).
 
-Run: ``python benchmarks/compare_issue13.py [--runs 6]``.
+Run: ``python benchmarks/compare_issue13.py [--runs 6] [--scenario qdrone-rotors]``.
 """
 
 from __future__ import annotations
@@ -36,8 +37,8 @@ from mjftc.sim.reference import reference_run
 INFO = [("known", 0.0), ("delayed", 0.02), ("delayed", 0.1), ("unknown", 0.0)]
 
 
-def scenario(kind, delay, design, law):
-    d = resolve_scenario("paper").model_dump(mode="json", exclude={"base_dir"})
+def scenario(kind, delay, design, law, base="paper"):
+    d = resolve_scenario(base).model_dump(mode="json", exclude={"base_dir"})
     d["mode_information"] = {"kind": kind, **({"delay": delay} if kind == "delayed" else {})}
     d["observer"]["design"] = design
     if law != d["controller"]["law"]:
@@ -61,22 +62,23 @@ def cell(sc, runs, seed=1):
         a = certify_asynchronous(pb.system, pb.gains, detector_of(sc)).ms_abscissa
     else:
         a = certify(pb.system, pb.gains).ms_abscissa
-    z, eg, tv = [], [], []
+    z, eg, ea, tv = [], [], [], []
     for q in range(runs):
         r = reference_run(pb, seed, q)
         late = r.t >= 0.3 * r.t[-1]
         z1 = r.x[:, :3] - pb.xd
         z.append(np.sqrt(np.mean(np.sum(z1[late] ** 2, axis=1))))
         e = r.g - r.ghat
-        eg.append(np.sqrt(np.mean(np.sum(e[late] ** 2, axis=1)))
-                  / np.sqrt(np.mean(np.sum(r.g[late] ** 2, axis=1))))
+        ea.append(np.sqrt(np.mean(np.sum(e[late] ** 2, axis=1))))
+        eg.append(ea[-1] / np.sqrt(np.mean(np.sum(r.g[late] ** 2, axis=1))))
         tv.append(chattering_metrics(r.t, r.u[None])["iadu_per_s"][0])
-    return a, mean_ci(z), mean_ci(eg), mean_ci(tv)
+    return a, mean_ci(z), mean_ci(eg), mean_ci(ea), mean_ci(tv)
 
 
 def main():
     ap = argparse.ArgumentParser()
     ap.add_argument("--runs", type=int, default=6)
+    ap.add_argument("--scenario", default="paper", help="paper or qdrone-rotors")
     args = ap.parse_args()
     print("| mode information | design | controller | ms abscissa (1/s) | RMS z1 late (rad) "
           "| RMS e_g / RMS g late | IADU (N m/s) |")
@@ -88,9 +90,11 @@ def main():
             rows.append(("lmi-asynchronous", "nftsm"))
         rows.append(("lmi", "nftsm-st"))
         for design, law in rows:
-            a, z, eg, tv = cell(scenario(kind, delay, design, law), args.runs)
+            a, z, eg, ea, tv = cell(scenario(kind, delay, design, law, args.scenario),
+                                    args.runs)
             print(f"| {label} | {design} | {law} | {a:.4g} | {z[0]:.4g} ± {z[1]:.2g} | "
-                  f"{eg[0]:.4g} ± {eg[1]:.2g} | {tv[0]:.4g} ± {tv[1]:.2g} |", flush=True)
+                  f"{ea[0]:.4g} ± {ea[1]:.2g} | {eg[0]:.4g} ± {eg[1]:.2g} | "
+                  f"{tv[0]:.4g} ± {tv[1]:.2g} |", flush=True)
 
 
 if __name__ == "__main__":
