@@ -81,8 +81,8 @@ def main():
     ap.add_argument("--scenario", default="paper", help="paper or qdrone-rotors")
     args = ap.parse_args()
     print("| mode information | design | controller | ms abscissa (1/s) | RMS z1 late (rad) "
-          "| RMS e_g / RMS g late | IADU (N m/s) |")
-    print("|---|---|---|---|---|---|---|")
+          "| RMS e_g late (N m) | RMS e_g / RMS g late | IADU (N m/s) |")
+    print("|---|---|---|---|---|---|---|---|")
     for kind, delay in INFO:
         label = kind if kind != "delayed" else f"delayed {delay * 1e3:g} ms"
         rows = [("lmi", "nftsm"), ("lmi-mode-independent", "nftsm")]
