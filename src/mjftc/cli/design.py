@@ -20,11 +20,12 @@ __all__ = ["register", "design_command", "verify_command"]
 
 
 def _load(scenario: str):
-    from ..scenario.assemble import build_system
+    """The scenario, its system and its PartialGenerator (None unless some rate is "?")."""
+    from ..scenario.assemble import build_system_partial
     from ..scenario.schema import resolve_scenario
 
     sc = resolve_scenario(scenario)
-    return sc, build_system(sc)
+    return (sc, *build_system_partial(sc))
 
 
 def design_command(
@@ -38,10 +39,11 @@ def design_command(
     max_decay: Annotated[bool, typer.Option("--max-decay",
                                             help="bisect for the largest alpha")] = False,
 ):
-    """Design observer gains from Theorem 1 (eq. (42)) and write them with their certificate."""
-    from ..design.lmi import design_lmi
+    """Design observer gains from Theorem 1 (eq. (42)), or the variant observer.design names
+    (lmi-mode-independent), and write them with their certificate."""
     from ..design.solvers import solver_name
     from ..report.gains_file import save_gains
+    from ..scenario.design_cache import design_for
 
     with flag_terms("solver"):
         solver_name(solver)
@@ -53,14 +55,12 @@ def design_command(
         raise UsageError("--decay and --max-decay exclude each other; give one")
     if out.exists() and out.is_dir():
         raise UsageError(f"--out {str(out)!r} is a directory; give a file name")
-    sc, system = _load(scenario)
+    sc, system, rates = _load(scenario)
     ob = sc.observer
-    Ts = 1.0 / sc.simulation.control_rate
     with flag_terms("solver", "margin", "decay", errors=(UsageError, DesignInfeasible)):
-        g = design_lmi(system, zeta=ob.zeta, Lambda_scale=ob.lmi_lambda, solver=solver,
+        g = design_for(sc, system, rates, solver=solver,
                        margin=ob.lmi_margin if margin is None else margin,
-                       decay=ob.lmi_decay if decay is None else decay, max_decay=max_decay,
-                       Ts=Ts)
+                       decay=ob.lmi_decay if decay is None else decay, max_decay=max_decay)
     save_gains(g, out)
     d = g.design
     typer.echo(f"wrote {out}: solver {d['solver']} ({d['status']}), "
@@ -74,16 +74,44 @@ def verify_command(
     as_json: Annotated[bool, typer.Option("--json", help="print the certificate as JSON")] = False,
     plot: Annotated[Path | None, typer.Option(
         help="directory for a PNG of the exact E||eps(t)||^2")] = None,
+    detector_delay: Annotated[float | None, typer.Option(
+        help="certify under a detector of this mean delay tau_d (s): the computer knows only "
+             "the detected mode (default: observer.detector_delay when observer.design = "
+             "lmi-asynchronous)")] = None,
+    false_alarm: Annotated[float | None, typer.Option(
+        help="the detector's false-alarm rate to each wrong mode (1/s; default "
+             "observer.detector_false_alarm)")] = None,
 ):
-    """Certify gains independently: eigenvalues, exact mean-square stability, LMI residuals."""
+    """Certify gains independently: eigenvalues, exact mean-square stability, LMI residuals;
+    with a detector model, exactly under the joint chain (true mode, detected mode)."""
     from ..design.certify import certify
     from ..scenario.gains_file import load_gains
 
     if plot is not None and plot.exists() and not plot.is_dir():
         raise UsageError(f"--plot {str(plot)!r} is a file; give a directory")
-    sc, system = _load(scenario)
+    for name, v, ok in (("--detector-delay", detector_delay, lambda x: x > 0),
+                        ("--false-alarm", false_alarm, lambda x: x >= 0)):
+        if v is not None and not (np.isfinite(v) and ok(v)):
+            raise UsageError(f"{name} {v!r}: must be a finite number "
+                             + ("> 0 (s)" if name == "--detector-delay" else ">= 0 (1/s)"))
+    sc, system, rates = _load(scenario)
     g = load_gains(gains, system)
-    cert = certify(system, g, Ts=1.0 / sc.simulation.control_rate)
+    _check_kind(sc, g, gains)
+    if detector_delay is not None or false_alarm is not None \
+            or sc.observer.design == "lmi-asynchronous":
+        from ..design.asynchronous import certify_asynchronous
+        from ..errors import ScenarioError
+        from ..scenario.design_cache import detector_of
+
+        if rates is not None:
+            raise ScenarioError("markov.generator has '?' rates: the detector's joint chain "
+                                "needs every rate; give numbers to verify under a detector")
+        acert = certify_asynchronous(system, g, detector_of(sc, detector_delay, false_alarm))
+        typer.echo(acert.dumps() if as_json else acert.table())
+        if not acert.certified:
+            raise typer.Exit(1)
+        return
+    cert = certify(system, g, Ts=1.0 / sc.simulation.control_rate, rates=rates)
     if plot is not None:
         from ..report.figures import plot_second_moment
 
@@ -96,6 +124,20 @@ def verify_command(
         typer.echo(cert.table())
     if not cert.certified:
         raise typer.Exit(1)
+
+
+def _check_kind(sc, g, path) -> None:
+    """Gains of another LMI design kind than the scenario's observer.design: one line."""
+    from ..errors import GainsError
+    from ..scenario.design_cache import LMI_DESIGNS
+
+    want = sc.observer.design
+    got = g.design.get("method") if isinstance(g.design, dict) else None
+    if want in LMI_DESIGNS and want != "lmi" and got in LMI_DESIGNS and got != want:
+        raise GainsError(f"{path}: design.method = {got!r}, but the scenario's observer.design "
+                         f"= {want!r}: gains of another design kind; design them for this "
+                         "scenario with 'mjftc design', or set observer.design to the gains' "
+                         "kind (or 'file')")
 
 
 def register(app: typer.Typer) -> None:
