@@ -164,7 +164,34 @@ def _render_reproduce(d: Path):
             Section("comparison", "comparison", body),
             Section("figures", "figures 5-10", note + figs),
             *_run_sections(run, "paper-", "paper run: ", figures=False)]
+    if (d / "rotorpy" / "comparison.json").is_file():
+        secs.insert(3, Section("rotorpy", "our rotor plant vs RotorPy", _rotorpy_block(d)))
     return Rendered(title, run.provenance(), secs)
+
+
+def _rotorpy_block(d: Path) -> str:
+    """reproduce's ``rotorpy/``: the table and the figure of
+    :mod:`mjftc.integrations.rotorpy_compare`."""
+    import json
+
+    from .html_page import table
+
+    c = json.loads(read_text(d / "rotorpy" / "comparison.json"))
+    cols = ["observer", "controller", "ours: max |angle| after (rad)",
+            "RotorPy: max |angle| after (rad)", "ours: RMS angle after (rad)",
+            "RotorPy: RMS angle after (rad)", "max |angle| difference (rad)",
+            "RotorPy: time saturated"]
+    rows = [[r["observer"], r["controller"], r["ours_max_angle_after_3s"],
+             r["rotorpy_max_angle_after_3s"], r["ours_rms_angle_after_3s"],
+             r["rotorpy_rms_angle_after_3s"], r["max_angle_difference"],
+             f"{100 * r['rotorpy_saturated']:.1f} %"] for r in c["rows"]]
+    intro = (f"<p>The same flight computer on our nonlinear rotor vehicle and on RotorPy's "
+             f"multirotor with the same parameters, scenario {esc(c['scenario'])}, seed "
+             f"{c['seed']}, run {c['run']}, {c['horizon']:g} s, mode information "
+             f"{esc(c['kind'])}; 'after': from {c['after']:g} s on "
+             "(docs/ROTORS_ROTORPY.md).</p>")
+    return (intro + table("rotorpy-table", cols, rows)
+            + svg_files_block(d / "rotorpy", "rotorpy", rel="rotorpy"))
 
 
 # ------------------------------------------------------------------------------ montecarlo

@@ -247,8 +247,9 @@ def claims_block(d: Path, tid: str) -> str:
             + (details("notes and findings (summary.md)", notes, open_=True) if notes else ""))
 
 
-def svg_files_block(fig_dir: Path, prefix: str) -> str:
-    """Every ``*.svg`` of ``fig_dir`` (written by mjftc), in figure-number order."""
+def svg_files_block(fig_dir: Path, prefix: str, rel: str = "figures") -> str:
+    """Every ``*.svg`` of ``fig_dir`` (written by mjftc), in figure-number order; ``rel``: the
+    directory's name in the captions."""
     import re
 
     def order(p: Path):
@@ -260,7 +261,7 @@ def svg_files_block(fig_dir: Path, prefix: str) -> str:
         text = read_text(p)
         with reading(p):
             s = inline_svg(text, f"{prefix}{i}-", p.stem)
-        out.append(figure_html(s, f"figures/{p.name}"))
+        out.append(figure_html(s, f"{rel}/{p.name}"))
     return "".join(out)
 
 

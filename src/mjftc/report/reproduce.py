@@ -31,8 +31,11 @@ from .run_files import write_run_files
 __all__ = ["reproduce", "reproduce_comparisons"]
 
 
-def reproduce(out: Path, seed: int | None = None) -> Iterator[str]:
-    """Write the reproduction into ``out``; yields progress lines."""
+def reproduce(out: Path, seed: int | None = None, rotorpy: bool | None = None
+              ) -> Iterator[str]:
+    """Write the reproduction into ``out``; yields progress lines. ``rotorpy``: add our rotor
+    plant against RotorPy (``DIR/rotorpy``, :mod:`mjftc.integrations.rotorpy_compare`);
+    default: when the ``[rotorpy]`` extra is installed."""
     out = Path(out)
     sc, pb = prepare("paper", seed=seed)
     with staged_dir(out) as tmp:
@@ -45,6 +48,10 @@ def reproduce(out: Path, seed: int | None = None) -> Iterator[str]:
         yield (f"paper run (seed {sc.simulation.seed}): settling times {ang} s, "
                f"RMS |g - ghat| over the last 70%: {fe['rms_last70']:.4g} N m")
         yield from reproduce_comparisons(tmp, sc, res)
+        from ..integrations import rotorpy_compare
+
+        if rotorpy if rotorpy is not None else rotorpy_compare.available():
+            yield from rotorpy_compare.plant_comparison(tmp / "rotorpy")
         from .html import write_report
 
         page = write_report(tmp, shown=out)
