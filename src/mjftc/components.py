@@ -20,7 +20,7 @@ from __future__ import annotations
 import difflib
 from typing import Any, ClassVar
 
-from pydantic import BaseModel, ConfigDict
+from pydantic import BaseModel, ConfigDict, field_validator
 
 __all__ = ["Strict", "Registry", "Component", "finite_entries"]
 
@@ -39,10 +39,59 @@ def finite_entries(v, where: str):
     return v
 
 
-class Strict(BaseModel):
-    """Base of every scenario section: unknown keys are errors, assignments are validated."""
+#: integers beyond 64 bits overflow the arrays they index or seed
+INT_LIMIT = 2**63 - 1
+#: the largest magnitude of a finite number in a scenario: no physical quantity of an
+#: attitude loop comes near it, and 1e308 in a matrix gives NaN gains, not an error
+FLOAT_LIMIT = 1e15
 
-    model_config = ConfigDict(extra="forbid", validate_assignment=True)
+
+def _bounded(x, where: str) -> None:
+    """ValueError naming the first integer beyond 64 bits, finite float beyond FLOAT_LIMIT
+    or ragged list of lists (a matrix with rows of unequal length) in ``x`` (nested lists
+    and tables)."""
+    import math
+
+    stack = [(x, where)]
+    while stack:
+        y, at = stack.pop()
+        if isinstance(y, (list, tuple)):
+            subs = [len(z) for z in y if isinstance(z, (list, tuple))]
+            if any(isinstance(z, bool) for z in y):
+                raise ValueError(f"{at} holds a boolean ({[z for z in y][:6]}); give numbers "
+                                 "(true/false are not 1/0 here)")
+            numeric = all(isinstance(z, (list, tuple, int, float)) for z in y)
+            if subs and numeric and (len(subs) != len(y) or len(set(subs)) > 1):
+                shape = [len(z) if isinstance(z, (list, tuple)) else "number" for z in y]
+                raise ValueError(f"ragged rows in {at} (lengths {shape[:8]}); every row "
+                                 "of a matrix needs the same number of entries")
+            stack.extend((z, f"{at}[{i}]") for i, z in enumerate(y))
+        elif isinstance(y, dict):
+            stack.extend((z, f"{at}.{k}") for k, z in y.items())
+        elif isinstance(y, bool):
+            continue
+        elif isinstance(y, int) and abs(y) > INT_LIMIT:
+            raise ValueError(f"{at} = {y} is beyond 64 bits; give an integer of at most "
+                             f"{INT_LIMIT}")
+        elif isinstance(y, float) and math.isfinite(y) and abs(y) > FLOAT_LIMIT:
+            raise ValueError(f"{at} = {y!r} is beyond the limit {FLOAT_LIMIT:g} of a "
+                             "scenario's numbers; give a value in physical units")
+
+
+class Strict(BaseModel):
+    """Base of every scenario section: unknown keys are errors, assignments are validated,
+    and types are strict: a number must be a TOML number (no numeric strings, no booleans
+    as numbers, no float where an integer belongs); an integer fits 64 bits and a finite
+    number is at most FLOAT_LIMIT in magnitude. Fields that take a string among numbers
+    (a ``"?"`` entry) say so in their type (``float | Literal["?"]``)."""
+
+    model_config = ConfigDict(extra="forbid", validate_assignment=True, strict=True)
+
+    @field_validator("*", mode="before")
+    @classmethod
+    def _limits(cls, v, info):
+        _bounded(v, info.field_name)
+        return v
 
 
 class Registry:

@@ -1,6 +1,7 @@
 """Exception types, one per kind of failure. The CLI turns each into one line and an exit code.
 
-Bad input (exit code 2): :class:`ScenarioError`, :class:`GainsError`, :class:`UsageError`.
+Bad input (exit code 2): :class:`ScenarioError`, :class:`GainsError`, :class:`UsageError`,
+:class:`StorageError` (the output location: disk full, read-only, no permission).
 A method that cannot deliver (exit code 1): :class:`DesignInfeasible`,
 :class:`SimulationDiverged`, :class:`NotCertified`.
 """
@@ -24,6 +25,11 @@ class GainsError(MjftcError, ValueError):
 
 class UsageError(MjftcError, ValueError):
     """A command-line or API argument is invalid."""
+
+
+class StorageError(MjftcError):
+    """The output cannot be written (disk full, read-only, no permission); the message says
+    what was kept and how to finish."""
 
 
 class DesignInfeasible(MjftcError):

@@ -15,7 +15,9 @@ import secrets
 import shutil
 from pathlib import Path
 
-__all__ = ["atomic_write_text", "atomic_write_bytes", "staged_dir", "staging_dir"]
+__all__ = ["atomic_write_text", "atomic_write_bytes", "staged_dir", "staging_dir",
+           "read_input_text", "parse_input", "remove_stale", "nesting_depth",
+           "MAX_INPUT_BYTES", "MAX_NESTING"]
 
 _ATTEMPTS = 100  # random names tried before giving up (as tempfile does)
 _O_FILE = os.O_RDWR | os.O_CREAT | os.O_EXCL | getattr(os, "O_NOFOLLOW", 0) \
@@ -23,14 +25,67 @@ _O_FILE = os.O_RDWR | os.O_CREAT | os.O_EXCL | getattr(os, "O_NOFOLLOW", 0) \
 
 
 def _names(parent: Path, prefix: str, suffix: str):
+    """Temporary names ``PREFIX<pid>-<random>SUFFIX``: the process id says whose it is, so
+    the next run can tell one left by a killed process (:func:`remove_stale`)."""
     for _ in range(_ATTEMPTS):
-        yield Path(parent) / f"{prefix}{secrets.token_hex(6)}{suffix}"
+        yield Path(parent) / f"{prefix}{os.getpid()}-{secrets.token_hex(6)}{suffix}"
     raise FileExistsError(f"no unused temporary name {prefix}*{suffix} in {parent}")
+
+
+def _alive(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except (PermissionError, OverflowError):
+        return True  # another user's process (or not a pid): not ours to remove
+    return True
+
+
+#: a temporary name without a process id (written before they carried one) is stale once
+#: older than this (s)
+LEGACY_STALE = 600.0
+
+
+def remove_stale(parent: Path, prefix: str, suffix: str) -> list[Path]:
+    """Remove the temporary files and directories ``PREFIX*SUFFIX`` in ``parent`` left by a
+    process that no longer runs (a SIGKILL, a power cut); returns what was removed."""
+    import time
+
+    gone = []
+    try:
+        entries = list(os.scandir(parent))
+    except OSError:
+        return gone
+    for e in entries:
+        if not (e.name.startswith(prefix) and e.name.endswith(suffix)):
+            continue
+        mid = e.name[len(prefix):len(e.name) - len(suffix)]
+        pid, sep, token = mid.partition("-")
+        if sep and pid.isdigit():
+            stale = int(pid) != os.getpid() and not _alive(int(pid))
+        else:
+            try:
+                stale = time.time() - e.stat(follow_symlinks=False).st_mtime > LEGACY_STALE
+            except OSError:
+                continue
+        if not stale:
+            continue
+        path = Path(e.path)
+        if e.is_dir(follow_symlinks=False):
+            shutil.rmtree(path, ignore_errors=True)
+        else:
+            with contextlib.suppress(OSError):
+                path.unlink()
+        gone.append(path)
+    return gone
 
 
 def staging_dir(out: Path) -> Path:
     """A new empty directory beside ``out``, to be renamed onto it, with the permissions
-    of a directory made by mkdir (the umask applies)."""
+    of a directory made by mkdir (the umask applies). Staging directories of ``out`` left
+    by a killed run are removed first."""
+    remove_stale(out.parent, f".{out.name}.", ".staging")
     for tmp in _names(out.parent, f".{out.name}.", ".staging"):
         try:
             os.mkdir(tmp, 0o777)
@@ -40,7 +95,9 @@ def staging_dir(out: Path) -> Path:
 
 
 def _temp_file(path: Path) -> tuple[int, Path]:
-    """A new file beside ``path``, open for writing, with the permissions open() gives."""
+    """A new file beside ``path``, open for writing, with the permissions open() gives
+    (temporary files of ``path`` left by a killed process removed first)."""
+    remove_stale(path.parent, f".{path.name}.", ".tmp")
     for tmp in _names(path.parent, f".{path.name}.", ".tmp"):
         try:
             return os.open(tmp, _O_FILE, 0o666), tmp
@@ -102,3 +159,72 @@ def staged_dir(out: Path):
             dst.parent.mkdir(parents=True, exist_ok=True)
             os.replace(src, dst)
     shutil.rmtree(tmp, ignore_errors=True)
+
+
+# ------------------------------------------------------------------------- reading input
+#: the largest input file read (a scenario or a gains file is a few kB; /dev/zero is not)
+MAX_INPUT_BYTES = 4 * 2**20
+#: the deepest nesting of arrays and tables accepted in an input document (a scenario
+#: needs 4: plant.A is a list of matrices of rows)
+MAX_NESTING = 16
+
+
+def read_input_text(path: Path, what: str, error: type[Exception],
+                    limit: int = MAX_INPUT_BYTES) -> str:
+    """The text of an input file, read as UTF-8, at most ``limit`` bytes.
+
+    ``error`` (a ScenarioError, GainsError, ...) with a one-line message for a file that
+    is larger (read no further than the limit: ``/dev/zero`` ends here), not UTF-8, or
+    cannot be read. ``FileNotFoundError`` is left to the caller (its message says how to
+    make the file)."""
+    path = Path(path)
+    try:
+        with open(path, "rb") as fh:
+            data = fh.read(limit + 1)
+    except FileNotFoundError:
+        raise
+    except OSError as exc:
+        raise error(f"{what} {str(path)!r} cannot be read ({exc.strerror or exc})") from None
+    if len(data) > limit:
+        raise error(f"{what} {str(path)!r} is larger than {limit} bytes (the input limit); "
+                    f"give the {what} itself, not a data file or a device")
+    try:
+        return data.decode("utf-8")
+    except UnicodeDecodeError as exc:
+        raise error(f"{what} {str(path)!r} is not UTF-8 text (byte {exc.start}: "
+                    f"{data[exc.start:exc.start + 1]!r}); save it as UTF-8 text") from None
+
+
+def nesting_depth(obj, limit: int = MAX_NESTING) -> int:
+    """Depth of nested lists/dicts in ``obj`` (iterative: no RecursionError), stopping once
+    past ``limit``."""
+    stack = [(obj, 0)]
+    deepest = 0
+    while stack:
+        x, d = stack.pop()
+        if isinstance(x, (list, tuple, dict)):
+            d += 1
+            deepest = max(deepest, d)
+            if deepest > limit:
+                return deepest
+            stack.extend((v, d) for v in (x.values() if isinstance(x, dict) else x))
+    return deepest
+
+
+def parse_input(text: str, parse, path: Path, what: str, error: type[Exception],
+                syntax: tuple[type[Exception], ...], fmt: str, limit: int = MAX_NESTING):
+    """``parse(text)`` (a ``fmt`` document); its syntax errors (``syntax``) and a nesting
+    deeper than ``limit`` (also where the parser itself would recurse too deep) as
+    ``error``."""
+    too_deep = object()
+    try:
+        data = parse(text)
+    except RecursionError:
+        data = too_deep
+    except syntax as exc:
+        raise error(f"{what} {str(path)!r}: invalid {fmt} ({exc}); check the syntax there") \
+            from None
+    if data is too_deep or nesting_depth(data, limit) > limit:
+        raise error(f"{what} {str(path)!r}: arrays or tables nested deeper than {limit} "
+                    f"levels (the input limit); no {what} needs more")
+    return data

@@ -32,8 +32,9 @@ from pathlib import Path
 import numpy as np
 import tomllib
 
-from ..errors import UsageError
+from ..errors import StorageError, UsageError
 from ..scenario.schema import Scenario, dump_scenario, scenario_from_dict, scenario_hash
+from ..sim.budget import TIME_LIMIT
 from . import storage as st
 from .summary import summarize
 
@@ -190,12 +191,30 @@ def _check_identity(out: Path, led: st.Ledger, h: str, seed: int, runs: int | No
                          f"not {runs}; resume with runs={led.layout.n_runs}")
 
 
-def _check_args(out: Path, runs, chunk, workers, record_step, scheduler) -> None:
+#: the most runs of one campaign: run indices and their SeedSequence spawn keys are int64
+MAX_RUNS = 2**62
+
+
+def _check_args(out: Path, runs, chunk, workers, record_step, scheduler,
+                force_workers: bool = False, seed=None) -> None:
     """UsageError for bad arguments, named as the caller of :func:`run_campaign` wrote them
     (``runs=0``; the CLI words them as its flags)."""
     for name, v in (("runs", runs), ("chunk", chunk), ("workers", workers)):
-        if not isinstance(v, (int, np.integer)) or v <= 0:
+        if isinstance(v, bool) or not isinstance(v, (int, np.integer)) or v <= 0:
             raise UsageError(f"{name}={v}: must be a positive integer")
+        if v > MAX_RUNS:
+            raise UsageError(f"{name}={v}: more than {MAX_RUNS} (2^62); give a smaller number")
+    if seed is not None and (isinstance(seed, bool) or not isinstance(seed, (int, np.integer))
+                             or not 0 <= seed < 2**63):
+        raise UsageError(f"seed={seed}: must be an integer in 0 .. 2^63 - 1")
+    if not scheduler and not force_workers:
+        from .executors import available_cores
+
+        cores = available_cores()
+        if workers > cores:
+            raise UsageError(f"workers={workers}: more than the {cores} core(s) of this "
+                             f"machine (more processes only add memory); give workers={cores} "
+                             "or fewer, or force_workers=True to insist")
     if not (isinstance(record_step, (int, float)) and math.isfinite(record_step)
             and record_step > 0):
         raise UsageError(f"record_step={record_step}: must be > 0 (s)")
@@ -205,6 +224,26 @@ def _check_args(out: Path, runs, chunk, workers, record_step, scheduler) -> None
         from .executors import parse_scheduler_address
 
         parse_scheduler_address(scheduler)
+
+
+def _check_budget(out: Path, pb, runs, chunk, record_step, workers, scheduler, new) -> None:
+    """Refuse (before the store exists) a campaign whose chunks in flight would not fit in
+    memory, whose store would not fit on the disk, or that would run for days
+    (:mod:`mjftc.sim.budget`)."""
+    import shutil
+
+    from ..sim.budget import check_budget, estimate
+    from .executors import available_cores
+
+    cores = available_cores()
+    in_flight = (cores + 1) if workers == 1 else 2 * workers
+    rec_every = max(1, int(round(record_step / pb.Ts)))
+    est = estimate(pb, runs, rec_every, batch=chunk, in_flight=in_flight, store=new,
+                   cores=cores)
+    where = out if out.exists() else next((p for p in out.parents if p.exists()), None)
+    free = shutil.disk_usage(where).free if new and where is not None else None
+    check_budget(est, pb, runs, disk_free=free,
+                 time_limit=None if scheduler else TIME_LIMIT)
 
 
 # ------------------------------------------------------------------------------ campaign
@@ -220,6 +259,8 @@ def run_campaign(
     resume: bool = False,
     record_step: float = DEFAULT_RECORD_STEP,
     progress: Callable[[int, int], None] | None = None,
+    force_workers: bool = False,
+    notify: Callable[[str], None] | None = None,
 ) -> dict:
     """Run (or complete, with ``resume``) a Monte Carlo campaign into directory ``out``.
 
@@ -247,6 +288,11 @@ def run_campaign(
     progress : callable(done_runs, total_runs), optional
         First called once the arguments and the store are checked and the executor is
         up, before any chunk runs.
+    force_workers : bool
+        Allow more local ``workers`` than cores (refused otherwise).
+    notify : callable(str), optional
+        Told what ``resume`` found: committed chunks whose files are missing or damaged,
+        recomputed (one line each time).
 
     Returns
     -------
@@ -264,7 +310,7 @@ def run_campaign(
     from ..sim.engine import refuse_reference_only
 
     out = Path(out)
-    _check_args(out, runs, chunk, workers, record_step, scheduler)
+    _check_args(out, runs, chunk, workers, record_step, scheduler, force_workers, seed)
     sc, pb = prepare(scenario, seed=seed)
     refuse_reference_only(pb)  # before any file is written
     sc, text, h = _canonical(sc)
@@ -277,6 +323,18 @@ def run_campaign(
     if exists:
         led = st.open_ledger(out)
         _check_identity(out, led, h, seed, runs)
+        damaged = st.verify(out, led)  # a store that cannot be trusted is refused here
+    lay_runs, lay_chunk = (led.layout.n_runs, led.layout.chunk) if led else (runs, chunk)
+    _check_budget(out, pb, lay_runs, lay_chunk, record_step, workers, scheduler, not exists)
+    if exists and damaged:
+        # the ledger must not vouch for data that is not there: recompute those chunks
+        nr = sum(led.layout.bounds(c)[1] - led.layout.bounds(c)[0] for c in damaged)
+        st.discard_chunks(out, led.layout, damaged)
+        led.forget(damaged)
+        if notify:
+            notify(f"{len(damaged)} committed chunk(s) of {out} had missing or damaged files "
+                   f"(chunk {', '.join(map(str, damaged[:5]))}"
+                   f"{', ...' if len(damaged) > 5 else ''}): recomputing their {nr} runs")
     if led is None or not led.complete:
         from .executors import make_executor
 
@@ -340,10 +398,27 @@ def _run(out, exists, led, sc, pb, text, h, seed, runs, chunk, record_step, ex, 
         tasks = [(text, sc.base_dir, h, seed, *lay.bounds(c), rec_every, lay.metric_names,
                   spec, c) for c in missing]
         for c, data in ex.imap_unordered(compute_chunk, tasks, key=lambda a: a[-1]):
-            st.write_chunk(grp, lay, c, data)
-            led.commit(c)
+            try:
+                st.write_chunk(grp, lay, c, data)
+                led.commit(c, st.chunk_files(out, lay, c))
+            except OSError as exc:
+                raise _storage_error(out, led, exc) from None
             lo, hi = lay.bounds(c)
             done += hi - lo
             if progress:
                 progress(done, total)
-    return summarize(out, problem=pb)
+    try:
+        return summarize(out, problem=pb)
+    except OSError as exc:
+        raise _storage_error(out, led, exc) from None
+
+
+def _storage_error(out: Path, led: st.Ledger, exc: OSError) -> StorageError:
+    """Disk full (or another write failure) after the store exists: what is committed, and
+    that ``resume`` finishes (an uncommitted chunk is recomputed whole)."""
+    lay = led.layout
+    runs = sum(lay.bounds(c)[1] - lay.bounds(c)[0] for c in led.completed)
+    return StorageError(f"out={out}: {exc.strerror or exc} while writing the campaign; "
+                        f"{len(led.completed)} of {lay.n_chunks} chunks ({runs} of "
+                        f"{lay.n_runs} runs) are committed and kept; free space and run it "
+                        "again with resume=True to finish")

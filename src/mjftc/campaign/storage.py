@@ -21,9 +21,12 @@ of all metrics rather than one per metric: 80 small writes per chunk cost 0.24 s
 
 Commit protocol. Chunk c owns a disjoint set of chunk files; zarr's LocalStore writes each
 file atomically (temporary name + rename). A campaign chunk is committed when its id is added to
-``DIR/ledger.json``, which is rewritten atomically after all its files are on disk. A chunk
-that is not in the ledger (killed half-way) is recomputed and rewritten whole by ``--resume``,
-so a run is never lost nor counted twice. Readers should take only committed chunks
+``DIR/ledger.json``, which is rewritten atomically after all its files are on disk, with
+their keys and byte sizes (and, at creation, those of the empty store's metadata and
+coordinates). A chunk that is not in the ledger (killed half-way) is recomputed and
+rewritten whole by ``--resume``, so a run is never lost nor counted twice; so is a committed
+chunk whose files are missing or of another size than recorded (:func:`verify`), and a
+store whose metadata or coordinates changed is refused. Readers should take only committed chunks
 (:func:`committed_runs`); an uncommitted region may hold stale or fill values.
 """
 
@@ -33,17 +36,18 @@ import json
 import math
 import os
 import shutil
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
 
 from .. import provenance
-from ..errors import UsageError
-from ..io import atomic_write_text, staging_dir
+from ..errors import StorageError, UsageError
+from ..io import atomic_write_text, read_input_text, staging_dir
 
 __all__ = ["CampaignLayout", "Ledger", "create_store", "open_ledger", "write_chunk",
-           "STORE_NAME", "LEDGER_NAME", "flatten_metrics"]
+           "STORE_NAME", "LEDGER_NAME", "flatten_metrics", "chunk_files", "verify",
+           "discard_chunks"]
 
 STORE_NAME = "campaign.zarr"
 LEDGER_NAME = "ledger.json"
@@ -116,21 +120,40 @@ class CampaignLayout:
 
 @dataclass
 class Ledger:
-    """``DIR/ledger.json``: identity of the campaign and the committed chunk ids."""
+    """``DIR/ledger.json``: identity of the campaign, the committed chunk ids, and the files
+    each committed chunk wrote with their byte sizes (``files[c]``: key relative to the
+    store -> bytes) and those of the empty store (``base``), so that ``--resume`` can tell
+    data that is there from data the ledger only vouches for (:func:`verify`)."""
 
     path: Path
     scenario_hash: str
     seed: int
     layout: CampaignLayout
     completed: set[int]
+    files: dict[int, dict[str, int]] = field(default_factory=dict)
+    base: dict[str, int] | None = None
 
     def save(self) -> None:
         data = {"format": FORMAT, "scenario_hash": self.scenario_hash, "seed": self.seed,
                 "layout": self.layout.to_json(), "completed": sorted(self.completed)}
+        if self.base is not None:
+            data["base"] = self.base
+        data["files"] = {str(c): self.files[c] for c in sorted(self.files)
+                         if c in self.completed}
         atomic_write_text(self.path, json.dumps(data, indent=1) + "\n")
 
-    def commit(self, c: int) -> None:
+    def commit(self, c: int, files: dict[str, int] | None = None) -> None:
+        """Add chunk ``c`` (its ``files``: :func:`chunk_files` after its write)."""
         self.completed.add(int(c))
+        if files is not None:
+            self.files[int(c)] = dict(files)
+        self.save()
+
+    def forget(self, chunks) -> None:
+        """Take ``chunks`` out of the committed set (their data are not there)."""
+        for c in chunks:
+            self.completed.discard(int(c))
+            self.files.pop(int(c), None)
         self.save()
 
     @property
@@ -142,21 +165,124 @@ class Ledger:
         return not self.missing
 
 
+def _untrusted(out, why: str) -> UsageError:
+    return UsageError(f"out={out}: cannot be trusted as a campaign directory ({why}); start "
+                      "a new campaign in another directory (nothing was changed)")
+
+
 def open_ledger(out: Path) -> Ledger:
-    """Read the ledger of an existing campaign directory (UsageError if there is none)."""
+    """Read the ledger of an existing campaign directory (UsageError if there is none, or
+    if it is unreadable or inconsistent: its chunk ids out of range, its records of files
+    malformed)."""
     p = Path(out) / LEDGER_NAME
     try:
-        d = json.loads(p.read_text())
-        if d.get("format") != FORMAT:
+        d = json.loads(read_input_text(p, "ledger", ValueError))
+        if not isinstance(d, dict) or d.get("format") != FORMAT:
             raise ValueError
-        return Ledger(p, d["scenario_hash"], int(d["seed"]), CampaignLayout.from_json(d["layout"]),
-                      set(int(c) for c in d["completed"]))
+        lay = CampaignLayout.from_json(d["layout"])
+        if lay.n_runs <= 0 or lay.chunk <= 0 or lay.n_time <= 0:
+            raise ValueError
+        done = {int(c) for c in d["completed"]}
+        files = {int(c): {str(k): int(v) for k, v in f.items()}
+                 for c, f in d.get("files", {}).items()}
+        base = d.get("base")
+        base = None if base is None else {str(k): int(v) for k, v in base.items()}
+        led = Ledger(p, str(d["scenario_hash"]), int(d["seed"]), lay, done, files, base)
     except FileNotFoundError:
         raise UsageError(f"out={out}: not a campaign directory (no {LEDGER_NAME}); give the "
                          "directory of an earlier 'mjftc montecarlo' run or a new one") from None
-    except (ValueError, KeyError, TypeError):
+    except (ValueError, KeyError, TypeError, AttributeError, RecursionError):
         raise UsageError(f"out={out}: {LEDGER_NAME} is unreadable or of another format; "
                          "start a new campaign in another directory") from None
+    bad = sorted(c for c in led.completed if not 0 <= c < lay.n_chunks)
+    if bad:
+        raise _untrusted(out, f"{LEDGER_NAME} lists chunk {bad[0]}, but the campaign has "
+                              f"chunks 0..{lay.n_chunks - 1}")
+    return led
+
+
+def _files_under(root: Path, sub: str) -> dict[str, int]:
+    """Relative key -> byte size of every file under ``root / sub``."""
+    out = {}
+    base = root / sub
+    if base.is_file():  # a 1-d array's chunk key is a file
+        out[sub] = base.stat().st_size
+    elif base.is_dir():
+        for dirpath, _, names in os.walk(base):
+            for nm in names:
+                f = Path(dirpath) / nm
+                out[f.relative_to(root).as_posix()] = f.stat().st_size
+    return out
+
+
+def chunk_files(out: Path, lay: CampaignLayout, c: int) -> dict[str, int]:
+    """The files of campaign chunk ``c`` in the store (key -> bytes): zarr's chunk keys
+    ``NAME/c/<c>/...`` of every per-run array (a chunk all of fill value has no file)."""
+    root = Path(out) / STORE_NAME
+    files: dict[str, int] = {}
+    for name in _variables(lay):
+        files.update(_files_under(root, f"{name}/c/{c}"))
+    return files
+
+
+def _base_files(root: Path, lay: CampaignLayout) -> dict[str, int]:
+    """The files of the empty store: metadata and coordinates (no chunk of data)."""
+    data = set(_variables(lay))
+    files = {}
+    for dirpath, _, names in os.walk(root):
+        for nm in names:
+            key = (Path(dirpath) / nm).relative_to(root).as_posix()
+            top = key.split("/", 1)[0]
+            if top not in data or key == f"{top}/zarr.json":
+                files[key] = (Path(dirpath) / nm).stat().st_size
+    return files
+
+
+def verify(out: Path, led: Ledger) -> list[int]:
+    """Check a campaign directory against its ledger before it is resumed.
+
+    Raises UsageError (the directory cannot be trusted) when the store's metadata or
+    coordinates are missing or changed in size; returns the committed chunks whose
+    recorded files are missing or of another size (to be recomputed). A ledger written
+    before files were recorded vouches for its chunks as before."""
+    root = Path(out) / STORE_NAME
+    if not (root / "zarr.json").is_file():
+        raise _untrusted(out, f"{STORE_NAME}/zarr.json is missing")
+    if led.base is not None:
+        for key, size in sorted(led.base.items()):
+            f = root / key
+            if not f.is_file():
+                raise _untrusted(out, f"{STORE_NAME}/{key} is missing")
+            if f.stat().st_size != size:
+                raise _untrusted(out, f"{STORE_NAME}/{key} has {f.stat().st_size} bytes, "
+                                      f"the ledger recorded {size}")
+    damaged = []
+    for c in sorted(led.completed):
+        rec = led.files.get(c)
+        if rec is None:
+            continue
+        for key, size in rec.items():
+            f = root / key
+            try:
+                ok = f.stat().st_size == size
+            except OSError:
+                ok = False
+            if not ok:
+                damaged.append(c)
+                break
+    return damaged
+
+
+def discard_chunks(out: Path, lay: CampaignLayout, chunks) -> None:
+    """Remove every file of ``chunks`` from the store (they are recomputed whole)."""
+    root = Path(out) / STORE_NAME
+    for c in chunks:
+        for name in _variables(lay):
+            p = root / name / "c" / str(c)
+            if p.is_dir():
+                shutil.rmtree(p, ignore_errors=True)
+            elif p.exists():
+                p.unlink()
 
 
 def _variables(lay: CampaignLayout):
@@ -233,11 +359,17 @@ def create_store(out: Path, lay: CampaignLayout, attrs: dict, scenario_hash: str
         with warnings.catch_warnings():  # "consolidated metadata is not in the v3 spec"
             warnings.simplefilter("ignore")
             zarr.consolidate_metadata(str(tmp / STORE_NAME))
-        led = Ledger(tmp / LEDGER_NAME, scenario_hash, int(seed), lay, set())
+        led = Ledger(tmp / LEDGER_NAME, scenario_hash, int(seed), lay, set(),
+                     base=_base_files(tmp / STORE_NAME, lay))
         led.save()
         if out.exists():
             out.rmdir()  # only an empty directory gets here
         os.replace(tmp, out)
+    except OSError as exc:
+        shutil.rmtree(tmp, ignore_errors=True)
+        raise StorageError(f"out={out}: {exc.strerror or exc} while creating the campaign "
+                           "store; nothing was written; choose a directory on a writable "
+                           "file system with free space") from None
     except BaseException:
         shutil.rmtree(tmp, ignore_errors=True)
         raise

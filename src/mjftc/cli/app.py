@@ -16,7 +16,7 @@ import typer
 from . import compare, design, montecarlo, report, reproduce, scenarios, simulate
 from .provenance import record_commands, version_option
 
-__all__ = ["app", "main"]
+__all__ = ["app", "main", "run"]
 
 app = typer.Typer(add_completion=False, no_args_is_help=True, pretty_exceptions_enable=False,
                   help="Observer-based fault-tolerant control of Markov jump nonlinear systems.")
@@ -43,23 +43,21 @@ def _click_errors() -> tuple[tuple, tuple]:
     return tuple(usage), tuple(abort)
 
 
-def main():
-    """The console script. Ends with ``os._exit`` once the command has returned and the
-    standard streams are flushed: every file of ours is closed and renamed into place by
-    then, and the interpreter's own shutdown (finalising numba, llvmlite, matplotlib, zarr
-    and their threads) took 0.4 s of a 10^4-run campaign's 9 s (measured)."""
+def run(args: list[str] | None = None) -> int:
+    """Run the command line ``args`` (default ``sys.argv[1:]``) in this process and return
+    its exit code, with usage errors as one line on stderr (what :func:`main` runs; tests
+    call it to see the exit code and the stderr of the console script without a process)."""
     usage, abort = _click_errors()
     try:
         # not standalone: click's usage errors come back as exceptions, printed here as our
         # one line instead of typer's usage box (a missing --out, a bad option value, an
         # unknown option or command)
-        ret = app(prog_name="mjftc", standalone_mode=False)
+        ret = app(args=args, prog_name="mjftc", standalone_mode=False)
         code = ret if isinstance(ret, int) and not isinstance(ret, bool) else 0
     except usage as exc:
         if type(exc).__name__ == "NoArgsIsHelpError":  # `mjftc` alone: the help, as before
             typer.echo(exc.ctx.get_help())
-            sys.stdout.flush()
-            os._exit(2)
+            return 2
         cmd = exc.ctx.command_path if exc.ctx is not None else "mjftc"
         typer.echo(f"error: {exc.format_message()} (see '{cmd} --help')", err=True)
         code = 2
@@ -71,6 +69,15 @@ def main():
             code = exc.code or 0
         else:  # a message: let Python print it as it would
             raise
+    return code
+
+
+def main():
+    """The console script. Ends with ``os._exit`` once the command has returned and the
+    standard streams are flushed: every file of ours is closed and renamed into place by
+    then, and the interpreter's own shutdown (finalising numba, llvmlite, matplotlib, zarr
+    and their threads) took 0.4 s of a 10^4-run campaign's 9 s (measured)."""
+    code = run()
     sys.stdout.flush()
     sys.stderr.flush()
     os._exit(code)

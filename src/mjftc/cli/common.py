@@ -33,6 +33,13 @@ def guarded(fn):
             return fn(*a, **kw)
         except MjftcError as exc:
             fail(exc)
+        except OSError as exc:
+            # the output location: a read-only file system, no permission, disk full where
+            # the library has no more to say (a campaign's chunks: StorageError)
+            where = f": {exc.filename}" if exc.filename else ""
+            typer.echo(f"error: cannot write{where} ({exc.strerror or exc}); choose an --out "
+                       "on a writable file system with free space", err=True)
+            raise typer.Exit(2) from None
         except KeyboardInterrupt:
             typer.echo("interrupted", err=True)
             raise typer.Exit(130) from None
@@ -94,6 +101,11 @@ def compile_notice(problem, runs: int | None = None):
     return engine
 
 
-def check_out(out: Path):
+def check_out(out: Path, force: bool | None = None):
+    """``--out`` is a directory or absent; with ``force`` given (a command that has
+    ``--force``), a non-empty directory is refused unless it is True."""
     if out.exists() and not out.is_dir():
         raise UsageError(f"--out {out}: exists and is not a directory; choose another path")
+    if force is False and out.is_dir() and any(out.iterdir()):
+        raise UsageError(f"--out {out}: exists and is not empty; choose a new directory, or "
+                         "--force to replace its files (nothing was overwritten)")

@@ -10,12 +10,14 @@ from typing import Annotated
 
 import typer
 
+from ..errors import StorageError, UsageError
 from .common import Scenario_, compile_notice, flag_terms, guarded
 
 __all__ = ["register"]
 
 #: the command's options that are run_campaign's parameters of the same name
-_LIBRARY_PARAMS = ("runs", "out", "seed", "chunk", "workers", "scheduler", "resume")
+_LIBRARY_PARAMS = ("runs", "out", "seed", "chunk", "workers", "scheduler", "resume",
+                   "force_workers")
 
 
 def _progress_bar():
@@ -70,6 +72,8 @@ def register(app: typer.Typer) -> None:
             help="Dask scheduler address, e.g. tcp://127.0.0.1:8786")] = None,
         resume: Annotated[bool, typer.Option("--resume", help="complete missing chunks of an "
                                              "existing campaign in --out")] = False,
+        force_workers: Annotated[bool, typer.Option(
+            "--force-workers", help="allow more --workers than cores")] = False,
     ):
         """Monte Carlo campaign: DIR/campaign.zarr, DIR/summary.json, DIR/figures/."""
         from ..campaign import storage
@@ -92,10 +96,13 @@ def register(app: typer.Typer) -> None:
         try:
             if prog is not None:
                 prog.start()
-            with flag_terms(*_LIBRARY_PARAMS):
+            with flag_terms(*_LIBRARY_PARAMS, errors=(UsageError, StorageError)):
                 s = run_campaign_with_figures(scenario, out, runs=runs, seed=seed, chunk=chunk,
                                               workers=workers, scheduler=scheduler,
-                                              resume=resume, progress=cb)
+                                              resume=resume, progress=cb,
+                                              force_workers=force_workers,
+                                              notify=lambda m: typer.echo(f"note: {m}",
+                                                                          err=True))
         except KeyboardInterrupt:
             if prog is not None:
                 prog.stop()

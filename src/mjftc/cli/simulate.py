@@ -25,13 +25,15 @@ def simulate(
         help=" | ".join(OBSERVERS.names()))] = None,
     controller: Annotated[str | None, typer.Option(
         help=" | ".join(CONTROLLERS.names()))] = None,
+    force: Annotated[bool, typer.Option(
+        "--force", help="write into a non-empty --out, replacing its files")] = False,
 ):
     """Simulate one run; write trajectory.csv, metrics.json, figures/, scenario.toml."""
     from ..api import prepare
     from ..report.run_files import write_run
     from ..sim.engine import simulate_problem
 
-    check_out(out)
+    check_out(out, force)
     sc, pb = prepare(scenario, seed=seed, horizon=horizon, observer=_law(observer, "observer"),
                      controller=_law(controller, "controller"))
     res = simulate_problem(pb, seed=sc.simulation.seed, engine=compile_notice(pb, runs=1))

@@ -85,9 +85,21 @@ class ObserverGains:
 
 
 def _matrix(obj, where: str) -> np.ndarray:
+    from ..components import FLOAT_LIMIT
+
+    rows = obj if isinstance(obj, list) else [obj]
+    for row in rows:
+        for x in row if isinstance(row, list) else [row]:
+            # JSON numbers only: numpy would read "1.5" and true as numbers
+            if isinstance(x, bool) or not isinstance(x, (int, float)):
+                raise GainsError(f"{where}: entry {str(x)[:40]!r} is not a number; give a list "
+                                 "of rows of numbers")
+            if abs(x) > FLOAT_LIMIT and math.isfinite(x):
+                raise GainsError(f"{where}: entry {x!r} is beyond {FLOAT_LIMIT:g}; gains of "
+                                 "that size are not a design")
     try:
         M = np.array(obj, dtype=float)
-    except (TypeError, ValueError):
+    except (TypeError, ValueError, OverflowError):
         raise GainsError(f"{where}: not a numeric matrix; give a list of rows of numbers") from None
     if M.ndim != 2:
         raise GainsError(f"{where}: expected a matrix (list of rows), got {M.ndim} dimension(s)")

@@ -37,6 +37,13 @@ FUNCTIONS = {
 FUNCTIONS2 = {"min": 0, "max": 1, "atan2": 2}
 CONSTANTS = {"pi": math.pi, "e": math.e}
 STACK = 64
+#: limits on an expression: its text, the nesting of its syntax tree, and the length of
+#: a compiled program (named signals are inlined where they are used, so a signal that
+#: uses the previous one twice, 40 times over, would otherwise grow to 2^40 operations)
+MAX_EXPR_CHARS = 2000
+MAX_EXPR_DEPTH = 48
+MAX_PROGRAM_OPS = 20000
+MAX_PIECES = 256
 
 
 @dataclass
@@ -81,6 +88,11 @@ class _Compiler(ast.NodeVisitor):
             self.p.emit(OP_PARAM, self.params.index(n))
         elif n in self.signals:
             sub = self.signals[n]  # inline an earlier named signal
+            size = (len(self.p.code) + len(sub.code)) // 2
+            if size > MAX_PROGRAM_OPS:
+                raise self.fail(f"using signal {n!r} here makes a program of {size} "
+                                f"operations, more than the limit {MAX_PROGRAM_OPS} (named "
+                                "signals are inlined where used); use each signal fewer times")
             off = len(self.p.consts)
             self.p.consts += sub.consts
             for k in range(0, len(sub.code), 2):
@@ -136,14 +148,67 @@ def _compile_expr(text, where, signals, params, prog: Program | None = None) -> 
     if isinstance(text, (int, float)) and not isinstance(text, bool):
         text = repr(float(text))
     if not isinstance(text, str):
-        raise ScenarioError(f"{where}: expected an expression string, got {text!r}")
+        raise ScenarioError(f"{where}: expected an expression string, got {_short(text)}")
+    if len(text) > MAX_EXPR_CHARS:
+        raise ScenarioError(f"{where}: expression of {len(text)} characters, more than the "
+                            f"limit {MAX_EXPR_CHARS}; split it into named signals")
     try:
         tree = ast.parse(text, mode="eval")
     except SyntaxError as exc:
-        raise ScenarioError(f"{where}: cannot parse expression {text!r} ({exc.msg})") from None
+        raise ScenarioError(f"{where}: cannot parse expression {_short(text)} ({exc.msg})") \
+            from None
+    except (RecursionError, MemoryError):
+        tree = None
+    if tree is None or _ast_depth(tree) > MAX_EXPR_DEPTH:
+        raise ScenarioError(f"{where}: expression nested deeper than {MAX_EXPR_DEPTH} levels "
+                            f"(the limit) in {_short(text)}; split it into named signals")
     prog = prog or Program()
     _Compiler(where, text, signals, params, prog).visit(tree)
     return prog
+
+
+def _short(x) -> str:
+    r = repr(x)
+    return r if len(r) <= 60 else r[:57] + "..."
+
+
+def _ast_depth(tree) -> int:
+    """Depth of a syntax tree (iterative; stops counting past MAX_EXPR_DEPTH)."""
+    stack, deepest = [(tree, 1)], 0
+    while stack:
+        node, d = stack.pop()
+        deepest = max(deepest, d)
+        if deepest > MAX_EXPR_DEPTH:
+            break
+        stack.extend((c, d + 1) for c in ast.iter_child_nodes(node))
+    return deepest
+
+
+_PIECE_KEYS = ("until", "expr")
+
+
+def _check_piece(pc, w: str):
+    """A piece is a table of ``expr`` and (but for the last) ``until``, a finite time >= 0;
+    returns its ``until`` as a float (None for the last)."""
+    if not isinstance(pc, dict):
+        raise ScenarioError(f"{w}: {_short(pc)} is not a table; give each piece as "
+                            "{until = <s>, expr = \"...\"} (the last without until)")
+    extra = [k for k in pc if k not in _PIECE_KEYS]
+    if extra:
+        near = difflib.get_close_matches(str(extra[0]), _PIECE_KEYS, n=1)
+        raise ScenarioError(f"{w}: unknown key {extra[0]!r}"
+                            + (f"; did you mean {near[0]!r}?" if near else "")
+                            + "; a piece has only 'until' and 'expr'")
+    if "expr" not in pc:
+        raise ScenarioError(f"{w}.expr: missing; every piece needs an expression")
+    until = pc.get("until")
+    if until is None:
+        return None
+    if isinstance(until, bool) or not isinstance(until, (int, float)) \
+            or not math.isfinite(until) or until < 0:
+        raise ScenarioError(f"{w}.until: {_short(until)} is not a time; give a finite number "
+                            "of seconds >= 0")
+    return float(until)
 
 
 def compile_piecewise(pieces, where, signals, params) -> Program:
@@ -158,18 +223,20 @@ def compile_piecewise(pieces, where, signals, params) -> Program:
         return _compile_expr(pieces, where, signals, params)
     if not pieces:
         raise ScenarioError(f"{where}: empty list of pieces; give at least one {{expr = ...}}")
+    if len(pieces) > MAX_PIECES:
+        raise ScenarioError(f"{where}: {len(pieces)} pieces, more than the limit {MAX_PIECES}; "
+                            "a signal of many breaks is a table, not a scenario")
     prog = Program()
     last = None
     for k, pc in enumerate(pieces):
         w = f"{where}[{k}]"
-        until = pc.get("until")
+        until = _check_piece(pc, w)
         if k < len(pieces) - 1 and until is None:
             raise ScenarioError(f"{w}.until: missing; every piece but the last needs 'until'")
         if k == len(pieces) - 1 and until is not None:
             raise ScenarioError(f"{w}.until: the last piece must not have 'until' (it holds to "
                                 "the end of the horizon); remove it or add a final piece")
         if until is not None:
-            until = float(until)
             if last is not None and until <= last:
                 raise ScenarioError(f"{w}.until: {until!r} is not after the previous break "
                                     f"{last!r}; breaks must increase")
@@ -317,6 +384,10 @@ def compile_signals(named: dict, channels: dict[str, list], params: list[str]) -
             progs.append(compile_piecewise(text, f"channels.{ch}[{k}]", compiled, params))
         slices[ch] = slice(start, len(progs))
     for p in progs:
+        if len(p.code) // 2 > MAX_PROGRAM_OPS:
+            raise ScenarioError(f"a channel expression compiles to {len(p.code) // 2} "
+                                f"operations, more than the limit {MAX_PROGRAM_OPS}; "
+                                "simplify it")
         p.depth = _max_depth(p.code)
         if p.depth > STACK:
             raise ScenarioError(f"an expression is too deeply nested (depth {p.depth} > {STACK})")

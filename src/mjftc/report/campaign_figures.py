@@ -39,7 +39,15 @@ def run_campaign_with_figures(scenario, out: Path, *,
             progress(done, total)
 
     summary = run_campaign(scenario, out, progress=cb, **kw)
-    write_figures(out, summary)
+    try:
+        write_figures(out, summary)
+    except OSError as exc:
+        from ..errors import StorageError
+
+        raise StorageError(f"out={out}: {exc.strerror or exc} while drawing the figures; the "
+                           f"campaign's {summary['runs_completed']} runs and summary.json are "
+                           "committed; free space and run it again with resume=True to draw "
+                           "them") from None
     return summary
 
 

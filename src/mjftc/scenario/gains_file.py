@@ -11,6 +11,7 @@ from pathlib import Path
 
 from ..errors import GainsError
 from ..estimation.gains import ObserverGains, gains_from_json
+from ..io import parse_input, read_input_text
 
 __all__ = ["load_gains"]
 
@@ -19,17 +20,12 @@ def load_gains(path, system=None) -> ObserverGains:
     """Read a gains file; with ``system``, also check that its shapes fit."""
     path = Path(path)
     try:
-        text = path.read_text()
+        text = read_input_text(path, "gains file", GainsError)
     except FileNotFoundError:
         raise GainsError(f"gains file {str(path)!r} not found; give an existing file or make "
                          "one with 'mjftc design'") from None
-    except OSError as exc:
-        raise GainsError(f"gains file {str(path)!r} cannot be read ({exc.strerror})") from None
-    try:
-        data = json.loads(text)
-    except json.JSONDecodeError as exc:
-        raise GainsError(f"gains file {str(path)!r}: invalid JSON at line {exc.lineno} "
-                         f"column {exc.colno} ({exc.msg})") from None
+    data = parse_input(text, json.loads, path, "gains file", GainsError,
+                       (json.JSONDecodeError,), "JSON")
     g = gains_from_json(data, where=f"gains file {path.name}")
     if system is not None:
         g.check_fits(system, where=f"gains file {path.name}")

@@ -32,6 +32,7 @@ from ..components import Registry, Strict, finite_entries
 from ..control import CONTROLLERS, ControllerParams
 from ..errors import ScenarioError
 from ..estimation.fafe import OBSERVERS, ObserverParams
+from ..io import parse_input, read_input_text
 from ..model.mode_information import ModeInformation
 from ..model.plants import PLANTS, PlantParams
 from ..model.sensors import Sensors
@@ -283,16 +284,12 @@ def load_scenario_file(path: str | Path) -> Scenario:
     """Parse and schema-validate a TOML scenario file."""
     path = Path(path)
     try:
-        text = path.read_text()
+        text = read_input_text(path, "scenario file", ScenarioError)
     except FileNotFoundError:
         raise ScenarioError(f"scenario file {str(path)!r} not found; give a TOML path or a "
                             "packaged name ('mjftc scenarios' lists them)") from None
-    except (IsADirectoryError, PermissionError, OSError) as exc:
-        raise ScenarioError(f"scenario file {str(path)!r} cannot be read ({exc})") from None
-    try:
-        data = tomllib.loads(text)
-    except tomllib.TOMLDecodeError as exc:
-        raise ScenarioError(f"{path}: invalid TOML ({exc}); check the syntax there") from None
+    data = parse_input(text, tomllib.loads, path, "scenario file", ScenarioError,
+                       (tomllib.TOMLDecodeError,), "TOML")
     return scenario_from_dict(data, str(path), base_dir=str(path.parent.resolve()))
 
 

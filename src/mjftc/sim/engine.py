@@ -274,8 +274,12 @@ def simulate_problem(
     SimResult
         Arrays shaped (runs, time, ...), recorded every ``record_every`` control samples.
     """
+    from .budget import check_budget, estimate
+
+    R = int(runs) if isinstance(runs, (int, np.integer)) else len(runs)
+    # before any allocation: a rate of 1e9 Hz or a horizon of 1e9 s ends here, in one line
+    check_budget(estimate(problem, R, record_every), problem, R)
     idx = np.arange(runs) if isinstance(runs, (int, np.integer)) else np.asarray(runs, int)
-    R = len(idx)
     if choose_engine(problem, R, engine) == "reference":
         return _served(problem, seed, idx, record_every, paths)
     sysm, g, so, s = problem.system, problem.gains, problem.second_order, problem.signals
