@@ -190,3 +190,21 @@ def test_ten_sigkills_at_random_moments_resume_bit_for_bit(reference, tmp_path):
         _equal(reference, out)
     assert not [x for x in tmp_path.iterdir() if x.name.endswith(".staging")]
     print("chunks committed at each kill (-1: before the store):", stages)
+
+
+def test_stale_temporary_file_is_removed_by_the_next_write(tmp_path):
+    """A temporary file of a killed writer (``.NAME.<pid>-<random>.tmp``) beside a file is
+    removed when the file is next written; one of this process (a write in progress) and
+    files of other names are left alone."""
+    from mjftc.io import atomic_write_text
+
+    p = subprocess.Popen([sys.executable, "-c", "pass"])
+    p.wait()
+    dead = tmp_path / f".summary.json.{p.pid}-0123456789ab.tmp"
+    mine = tmp_path / f".summary.json.{os.getpid()}-0123456789ab.tmp"
+    other = tmp_path / f".ledger.json.{p.pid}-0123456789ab.tmp"
+    for f in (dead, mine, other):
+        f.write_text("half")
+    atomic_write_text(tmp_path / "summary.json", "{}\n")
+    assert not dead.exists() and mine.exists() and other.exists()
+    assert (tmp_path / "summary.json").read_text() == "{}\n"

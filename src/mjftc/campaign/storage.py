@@ -176,7 +176,8 @@ def open_ledger(out: Path) -> Ledger:
     malformed)."""
     p = Path(out) / LEDGER_NAME
     try:
-        d = json.loads(read_input_text(p, "ledger", ValueError))
+        # the records of a 10^6-run campaign's files take a few MB
+        d = json.loads(read_input_text(p, "ledger", ValueError, limit=256 * 2**20))
         if not isinstance(d, dict) or d.get("format") != FORMAT:
             raise ValueError
         lay = CampaignLayout.from_json(d["layout"])
