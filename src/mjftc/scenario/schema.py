@@ -188,9 +188,16 @@ SECTIONS: dict[str, Registry] = {"plant": PLANTS, "observer": OBSERVERS, "contro
 
 
 # --------------------------------------------------------------------------- errors
+#: pydantic's names of the members of a union in an error's location (not fields)
+_UNION_TAGS = ("float", "int", "str", "bool")
+_UNION_PREFIXES = ("literal[", "function-", "list[", "dict[", "union[", "tagged-union[")
+
+
 def _loc(loc) -> str:
     parts = []
     for x in loc:
+        if isinstance(x, str) and (x in _UNION_TAGS or x.startswith(_UNION_PREFIXES)):
+            continue  # `generator[0][1].float`: the member of `float | Literal["?"]`
         if isinstance(x, int):
             parts[-1:] = [f"{parts[-1]}[{x}]"] if parts else [f"[{x}]"]
         else:
