@@ -208,3 +208,26 @@ def test_stale_temporary_file_is_removed_by_the_next_write(tmp_path):
     atomic_write_text(tmp_path / "summary.json", "{}\n")
     assert not dead.exists() and mine.exists() and other.exists()
     assert (tmp_path / "summary.json").read_text() == "{}\n"
+
+
+@pytest.mark.parametrize("damage", ["delete", "garbage"])
+def test_report_of_a_damaged_campaign_says_resume(reference, tmp_path, capsys, damage):
+    """Without summary.json the page is computed from the store: a committed chunk's file
+    gone (the ledger's sizes tell) or overwritten with bytes of the same size (the decoder
+    tells) gives one line that says to run the campaign again with --resume."""
+    d = tmp_path / "mc"
+    shutil.copytree(reference, d)
+    (d / "summary.json").unlink()
+    f = d / "campaign.zarr" / max(st.open_ledger(d).files[3])  # a trajectory's chunk file
+    if damage == "delete":
+        f.unlink()
+    else:
+        f.write_bytes(b"\xff" * f.stat().st_size)
+    capsys.readouterr()
+    code = run(["report", str(d)])
+    _, err = capsys.readouterr()
+    assert code == 2 and err.count("\n") == 1 and "Traceback" not in err, err
+    assert "run the command again with --resume to recompute it: mjftc montecarlo" in err, err
+    if damage == "delete":
+        assert "1 committed chunk(s) have missing or damaged files (chunk 3)" in err, err
+    assert not (d / "report.html").exists()

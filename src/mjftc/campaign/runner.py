@@ -413,12 +413,11 @@ def _run(out, exists, led, sc, pb, text, h, seed, runs, chunk, record_step, ex, 
         raise _storage_error(out, led, exc) from None
 
 
-def _storage_error(out: Path, led: st.Ledger, exc: OSError) -> StorageError:
+def _storage_error(out: Path, led, exc: OSError, kind: str = "campaign") -> StorageError:
     """Disk full (or another write failure) after the store exists: what is committed, and
-    that ``resume`` finishes (an uncommitted chunk is recomputed whole)."""
-    lay = led.layout
-    runs = sum(lay.bounds(c)[1] - lay.bounds(c)[0] for c in led.completed)
-    return StorageError(f"out={out}: {exc.strerror or exc} while writing the campaign; "
-                        f"{len(led.completed)} of {lay.n_chunks} chunks ({runs} of "
-                        f"{lay.n_runs} runs) are committed and kept; free space and run it "
-                        "again with resume=True to finish")
+    that ``resume`` finishes (an uncommitted chunk is recomputed whole). ``led``: a
+    campaign's Ledger or a sweep's SweepLedger (``tally()``)."""
+    done, chunks, runs, total = led.tally()
+    return StorageError(f"out={out}: {exc.strerror or exc} while writing the {kind}; "
+                        f"{done} of {chunks} chunks ({runs} of {total} runs) are committed "
+                        "and kept; free space and run it again with resume=True to finish")

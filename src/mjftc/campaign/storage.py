@@ -160,14 +160,21 @@ class Ledger:
     def missing(self) -> list[int]:
         return [c for c in range(self.layout.n_chunks) if c not in self.completed]
 
+    def tally(self) -> tuple[int, int, int, int]:
+        """(committed chunks, chunks, committed runs, runs): what a one-line storage error
+        says is kept."""
+        lay = self.layout
+        runs = sum(lay.bounds(c)[1] - lay.bounds(c)[0] for c in self.completed)
+        return len(self.completed), lay.n_chunks, runs, lay.n_runs
+
     @property
     def complete(self) -> bool:
         return not self.missing
 
 
-def _untrusted(out, why: str) -> UsageError:
-    return UsageError(f"out={out}: cannot be trusted as a campaign directory ({why}); start "
-                      "a new campaign in another directory (nothing was changed)")
+def _untrusted(out, why: str, kind: str = "campaign") -> UsageError:
+    return UsageError(f"out={out}: cannot be trusted as a {kind} directory ({why}); start "
+                      f"a new {kind} in another directory (nothing was changed)")
 
 
 def open_ledger(out: Path) -> Ledger:
@@ -216,19 +223,26 @@ def _files_under(root: Path, sub: str) -> dict[str, int]:
     return out
 
 
-def chunk_files(out: Path, lay: CampaignLayout, c: int) -> dict[str, int]:
+def _chunk_key(name: str, c: int, index: tuple[int, ...]) -> str:
+    return "/".join([name, "c", *map(str, index), str(c)])
+
+
+def chunk_files(out: Path, lay: CampaignLayout, c: int, store: str = STORE_NAME,
+                index: tuple[int, ...] = ()) -> dict[str, int]:
     """The files of campaign chunk ``c`` in the store (key -> bytes): zarr's chunk keys
-    ``NAME/c/<c>/...`` of every per-run array (a chunk all of fill value has no file)."""
-    root = Path(out) / STORE_NAME
+    ``NAME/c/<c>/...`` of every per-run array (a chunk all of fill value has no file).
+    A sweep's point prepends its grid ``index`` (``NAME/c/<i>/<j>/<c>/...`` in ``store``)."""
+    root = Path(out) / store
     files: dict[str, int] = {}
     for name in _variables(lay):
-        files.update(_files_under(root, f"{name}/c/{c}"))
+        files.update(_files_under(root, _chunk_key(name, c, index)))
     return files
 
 
-def _base_files(root: Path, lay: CampaignLayout) -> dict[str, int]:
-    """The files of the empty store: metadata and coordinates (no chunk of data)."""
-    data = set(_variables(lay))
+def _base_files(root: Path, lay: CampaignLayout, rewritten=()) -> dict[str, int]:
+    """The files of the empty store: metadata and coordinates (no chunk of data, nor of
+    the ``rewritten`` arrays, whose data change after creation: a sweep's point_status)."""
+    data = set(_variables(lay)) | set(rewritten)
     files = {}
     for dirpath, _, names in os.walk(root):
         for nm in names:
@@ -239,24 +253,26 @@ def _base_files(root: Path, lay: CampaignLayout) -> dict[str, int]:
     return files
 
 
-def verify(out: Path, led: Ledger) -> list[int]:
-    """Check a campaign directory against its ledger before it is resumed.
+def verify(out: Path, led, store: str = STORE_NAME, kind: str = "campaign") -> list:
+    """Check a campaign directory (or a sweep's: ``store``, ``kind``) against its ledger
+    before it is resumed.
 
     Raises UsageError (the directory cannot be trusted) when the store's metadata or
-    coordinates are missing or changed in size; returns the committed chunks whose
-    recorded files are missing or of another size (to be recomputed). A ledger written
-    before files were recorded vouches for its chunks as before."""
-    root = Path(out) / STORE_NAME
+    coordinates are missing or changed in size; returns the committed chunks (a sweep's:
+    (point, chunk) pairs) whose recorded files are missing or of another size (to be
+    recomputed). A ledger written before files were recorded vouches for its chunks as
+    before."""
+    root = Path(out) / store
     if not (root / "zarr.json").is_file():
-        raise _untrusted(out, f"{STORE_NAME}/zarr.json is missing")
+        raise _untrusted(out, f"{store}/zarr.json is missing", kind)
     if led.base is not None:
         for key, size in sorted(led.base.items()):
             f = root / key
             if not f.is_file():
-                raise _untrusted(out, f"{STORE_NAME}/{key} is missing")
+                raise _untrusted(out, f"{store}/{key} is missing", kind)
             if f.stat().st_size != size:
-                raise _untrusted(out, f"{STORE_NAME}/{key} has {f.stat().st_size} bytes, "
-                                      f"the ledger recorded {size}")
+                raise _untrusted(out, f"{store}/{key} has {f.stat().st_size} bytes, "
+                                      f"the ledger recorded {size}", kind)
     damaged = []
     for c in sorted(led.completed):
         rec = led.files.get(c)
@@ -274,12 +290,14 @@ def verify(out: Path, led: Ledger) -> list[int]:
     return damaged
 
 
-def discard_chunks(out: Path, lay: CampaignLayout, chunks) -> None:
-    """Remove every file of ``chunks`` from the store (they are recomputed whole)."""
-    root = Path(out) / STORE_NAME
+def discard_chunks(out: Path, lay: CampaignLayout, chunks, store: str = STORE_NAME,
+                   index: tuple[int, ...] = ()) -> None:
+    """Remove every file of ``chunks`` from the store (they are recomputed whole); a
+    sweep's point gives its grid ``index`` (as :func:`chunk_files`)."""
+    root = Path(out) / store
     for c in chunks:
         for name in _variables(lay):
-            p = root / name / "c" / str(c)
+            p = root / _chunk_key(name, c, index)
             if p.is_dir():
                 shutil.rmtree(p, ignore_errors=True)
             elif p.exists():

@@ -38,7 +38,14 @@ import tomllib
 from ..errors import MjftcError, UsageError
 from . import storage as st
 from . import sweep_store as ss
-from .runner import DEFAULT_CHUNK, DEFAULT_RECORD_STEP, _canonical, _check_args, _metric_names
+from .runner import (
+    DEFAULT_CHUNK,
+    DEFAULT_RECORD_STEP,
+    _canonical,
+    _check_args,
+    _metric_names,
+    _storage_error,
+)
 from .sweep_grid import RATE_SCALE, Axis, grid, key_unit, parse_key, parse_set, point_scenario
 
 __all__ = ["run_sweep", "plan_sweep", "SweepPlan", "compute_point_chunk", "STEP_RATE",
@@ -329,6 +336,8 @@ def run_sweep(
     figure_metrics: tuple[str, ...] = (),
     on_plan: Callable[[SweepPlan], None] | None = None,
     progress: Callable[[int, int], None] | None = None,
+    force_workers: bool = False,
+    notify: Callable[[str], None] | None = None,
 ) -> dict:
     """Run (or complete, with ``resume``) a parameter sweep into directory ``out``.
 
@@ -362,6 +371,11 @@ def run_sweep(
         names); an exception it raises leaves nothing behind.
     progress : callable(done_runs, total_runs), optional
         As for run_campaign (runs over all points).
+    force_workers : bool
+        Allow more local ``workers`` than cores (refused otherwise), as run_campaign.
+    notify : callable(str), optional
+        Told what ``resume`` found: committed (point, chunk) pairs whose files are missing
+        or damaged, recomputed (one line).
 
     Returns
     -------
@@ -371,7 +385,7 @@ def run_sweep(
     from .executors import make_executor
 
     out = Path(out)
-    _check_args(out, runs, chunk, workers, record_step, scheduler)
+    _check_args(out, runs, chunk, workers, record_step, scheduler, force_workers)
     exists = out.exists() and any(out.iterdir())
     if exists and not resume:
         raise UsageError(f"out={out}: exists and is not empty; pass resume=True to complete "
@@ -379,9 +393,11 @@ def run_sweep(
     led = ss.open_sweep_ledger(out) if exists else None
     plan = plan_sweep(scenario, sets, runs=runs, seed=seed, zip_=zip_,
                       chunk=led.layout.chunk if led else chunk, record_step=record_step)
+    damaged = []
     if led is not None:
         _check_identity(out, led, plan)
         plan.layout = led.layout
+        damaged = ss.verify(out, led)  # a store that cannot be trusted is refused here
     total, secs, nbytes = plan.size()
     if not yes and (secs > LIMIT_SECONDS or nbytes > LIMIT_BYTES):
         raise UsageError(f"{plan.describe()}: above the limits ({_duration(LIMIT_SECONDS)}, "
@@ -389,6 +405,17 @@ def run_sweep(
                          "or give fewer points or runs (nothing was written)")
     if on_plan:
         on_plan(plan)
+    if damaged:
+        # the ledger must not vouch for data that is not there: recompute those pairs
+        lay = led.layout
+        nr = sum(lay.bounds(c)[1] - lay.bounds(c)[0] for _, c in damaged)
+        ss.discard(out, led, damaged)
+        led.forget(damaged)
+        if notify:
+            shown = ", ".join(f"point {p} chunk {c}" for p, c in damaged[:5])
+            notify(f"{len(damaged)} committed chunk(s) of {out} had missing or damaged files "
+                   f"({shown}{', ...' if len(damaged) > 5 else ''}): recomputing their "
+                   f"{nr} runs")
     ex = None
     if led is None or not led.complete:
         ex = make_executor(workers, scheduler)
@@ -442,17 +469,23 @@ def _run(out: Path, led, plan: SweepPlan, ex, spec: bool, progress, fm=()) -> di
         for (i, c), data in ex.imap_unordered(compute_point_chunk, tasks, key=lambda a: a[-1]):
             if i in led.failed:
                 continue
-            if isinstance(data, str):
-                done += lay.n_runs - sum(runs_of(q) for q in range(lay.n_chunks)
-                                         if (i, q) in led.completed)
-                led.fail(i, data)
-            else:
-                ss.write_point_chunk(grp, led, i, c, data)
-                led.commit(i, c)
-                done += runs_of(c)
+            try:
+                if isinstance(data, str):
+                    done += lay.n_runs - sum(runs_of(q) for q in range(lay.n_chunks)
+                                             if (i, q) in led.completed)
+                    led.fail(i, data)
+                else:
+                    ss.write_point_chunk(grp, led, i, c, data)
+                    led.commit(i, c, ss.point_chunk_files(out, led, i, c))
+                    done += runs_of(c)
+            except OSError as exc:  # disk full: one line, what is kept, --resume finishes
+                raise _storage_error(out, led, exc, "sweep") from None
             if progress:
                 progress(done, total)
-    return summarize_sweep(out, plan, led, grp, fm)
+    try:
+        return summarize_sweep(out, plan, led, grp, fm)
+    except OSError as exc:
+        raise _storage_error(out, led, exc, "sweep") from None
 
 
 def _base_text(plan: SweepPlan) -> str:

@@ -9,9 +9,13 @@ sweep (every key a coordinate along it). Read it with ``xarray.open_zarr(DIR /
 A point that failed holds fill values (NaN, -1); ``point_status`` says why.
 
 Commit unit: (point, chunk). Each owns disjoint chunk files (zarr chunks are one point and
-one campaign chunk along ``run``); it is committed once its files are on disk by adding it
-to ``DIR/ledger.json`` (atomic rewrite with fsync), and ``--resume`` recomputes whatever is
-not listed. A failed point is listed with its reason.
+one campaign chunk along ``run``: keys ``NAME/c/<grid index>/<chunk>/...``); it is committed
+once its files are on disk by adding it to ``DIR/ledger.json`` (atomic rewrite with fsync)
+with their keys and byte sizes (and, at creation, those of the empty store's metadata and
+coordinates), and ``--resume`` recomputes whatever is not listed, and whatever is listed
+but whose files are missing or of another size (:func:`mjftc.campaign.storage.verify`, as
+a campaign's); a store whose metadata or coordinates changed is refused. A failed point is
+listed with its reason.
 """
 
 from __future__ import annotations
@@ -26,12 +30,13 @@ from pathlib import Path
 import numpy as np
 
 from .. import provenance
-from ..errors import UsageError
-from ..io import atomic_write_text, staging_dir
+from ..errors import StorageError, UsageError
+from ..io import atomic_write_text, read_input_text, staging_dir
 from . import storage as st
 
 __all__ = ["SweepLedger", "create_sweep_store", "open_sweep_ledger", "open_sweep_store",
-           "write_point_chunk", "PointGroup", "STORE_NAME", "LEDGER_NAME", "FORMAT"]
+           "write_point_chunk", "point_chunk_files", "verify", "discard", "PointGroup",
+           "STORE_NAME", "LEDGER_NAME", "FORMAT"]
 
 STORE_NAME = "sweep.zarr"
 LEDGER_NAME = st.LEDGER_NAME
@@ -41,7 +46,10 @@ FORMAT = "mjftc-sweep/1"
 @dataclass
 class SweepLedger:
     """``DIR/ledger.json``: the sweep's identity, the point layout, committed (point, chunk)
-    pairs and failed points with their reasons."""
+    pairs and failed points with their reasons, and (as a campaign's :class:`~mjftc.
+    campaign.storage.Ledger`) the files each committed pair wrote with their byte sizes
+    (``files[(p, c)]``: key relative to the store -> bytes) and those of the empty store
+    (``base``)."""
 
     path: Path
     identity: dict
@@ -49,6 +57,8 @@ class SweepLedger:
     shape: tuple[int, ...]
     completed: set[tuple[int, int]] = field(default_factory=set)
     failed: dict[int, str] = field(default_factory=dict)
+    files: dict[tuple[int, int], dict[str, int]] = field(default_factory=dict)
+    base: dict[str, int] | None = None
 
     @property
     def n_points(self) -> int:
@@ -58,11 +68,37 @@ class SweepLedger:
         data = {"format": FORMAT, "identity": self.identity, "layout": self.layout.to_json(),
                 "shape": list(self.shape), "completed": sorted([p, c] for p, c in self.completed),
                 "failed": {str(p): r for p, r in sorted(self.failed.items())}}
+        if self.base is not None:
+            data["base"] = self.base
+        data["files"] = {f"{p}/{c}": self.files[p, c] for p, c in sorted(self.files)
+                         if (p, c) in self.completed}
         atomic_write_text(self.path, json.dumps(data, indent=1) + "\n")
 
-    def commit(self, p: int, c: int) -> None:
+    def commit(self, p: int, c: int, files: dict[str, int] | None = None) -> None:
+        """Add (point ``p``, chunk ``c``) (its ``files``: :func:`point_chunk_files` after
+        its write)."""
         self.completed.add((int(p), int(c)))
+        if files is not None:
+            self.files[int(p), int(c)] = dict(files)
         self.save()
+
+    def forget(self, pairs) -> None:
+        """Take (point, chunk) ``pairs`` out of the committed set (their data are not
+        there)."""
+        for p, c in pairs:
+            self.completed.discard((int(p), int(c)))
+            self.files.pop((int(p), int(c)), None)
+        self.save()
+
+    def tally(self) -> tuple[int, int, int, int]:
+        """(committed pairs, pairs, committed runs, runs) over all points."""
+        lay = self.layout
+        runs = sum(lay.bounds(c)[1] - lay.bounds(c)[0] for _, c in self.completed)
+        return (len(self.completed), self.n_points * lay.n_chunks, runs,
+                self.n_points * lay.n_runs)
+
+    def grid_index(self, p: int) -> tuple[int, ...]:
+        return tuple(int(i) for i in np.unravel_index(p, self.shape))
 
     def fail(self, p: int, reason: str) -> None:
         self.failed[int(p)] = reason
@@ -83,22 +119,66 @@ class SweepLedger:
         return all(p in self.failed or not self.missing(p) for p in range(self.n_points))
 
 
+def _pair(key: str) -> tuple[int, int]:
+    a, b = key.split("/")
+    return int(a), int(b)
+
+
 def open_sweep_ledger(out: Path) -> SweepLedger:
+    """Read the ledger of an existing sweep directory (UsageError if there is none, or if
+    it is unreadable or inconsistent: a point or chunk out of range, its records of files
+    malformed)."""
     p = Path(out) / LEDGER_NAME
     try:
-        d = json.loads(p.read_text())
-        if d.get("format") != FORMAT:
+        d = json.loads(read_input_text(p, "ledger", ValueError, limit=256 * 2**20))
+        if not isinstance(d, dict) or d.get("format") != FORMAT:
             raise ValueError
-        return SweepLedger(p, d["identity"], st.CampaignLayout.from_json(d["layout"]),
-                           tuple(int(x) for x in d["shape"]),
-                           {(int(a), int(b)) for a, b in d["completed"]},
-                           {int(k): str(v) for k, v in d["failed"].items()})
+        lay = st.CampaignLayout.from_json(d["layout"])
+        if lay.n_runs <= 0 or lay.chunk <= 0 or lay.n_time <= 0:
+            raise ValueError
+        base = d.get("base")
+        led = SweepLedger(p, dict(d["identity"]), lay, tuple(int(x) for x in d["shape"]),
+                          {(int(a), int(b)) for a, b in d["completed"]},
+                          {int(k): str(v) for k, v in d["failed"].items()},
+                          {_pair(k): {str(f): int(n) for f, n in v.items()}
+                           for k, v in d.get("files", {}).items()},
+                          None if base is None else {str(k): int(v) for k, v in base.items()})
+        if not led.shape or min(led.shape) <= 0:
+            raise ValueError
     except FileNotFoundError:
         raise UsageError(f"out={out}: not a sweep directory (no {LEDGER_NAME}); give the "
                          "directory of an earlier 'mjftc sweep' or a new one") from None
-    except (ValueError, KeyError, TypeError):
+    except (ValueError, KeyError, TypeError, AttributeError, RecursionError):
         raise UsageError(f"out={out}: {LEDGER_NAME} is unreadable or not a sweep's ({FORMAT}); "
                          "start the sweep in another directory") from None
+    n, k = led.n_points, lay.n_chunks
+    bad = sorted((a, b) for a, b in led.completed if not (0 <= a < n and 0 <= b < k))
+    if bad:
+        raise st._untrusted(out, f"{LEDGER_NAME} lists point {bad[0][0]} chunk {bad[0][1]}, "
+                                 f"but the sweep has points 0..{n - 1} and chunks "
+                                 f"0..{k - 1}", "sweep")
+    badf = sorted(q for q in led.failed if not 0 <= q < n)
+    if badf:
+        raise st._untrusted(out, f"{LEDGER_NAME} lists failed point {badf[0]}, but the "
+                                 f"sweep has points 0..{n - 1}", "sweep")
+    return led
+
+
+def point_chunk_files(out: Path, led: SweepLedger, p: int, c: int) -> dict[str, int]:
+    """The files of (point ``p``, chunk ``c``) in the store (key -> bytes)."""
+    return st.chunk_files(out, led.layout, c, STORE_NAME, led.grid_index(p))
+
+
+def verify(out: Path, led: SweepLedger) -> list[tuple[int, int]]:
+    """:func:`mjftc.campaign.storage.verify` for a sweep directory: UsageError if it cannot
+    be trusted, else the committed (point, chunk) pairs whose files are missing or damaged."""
+    return st.verify(out, led, STORE_NAME, "sweep")
+
+
+def discard(out: Path, led: SweepLedger, pairs) -> None:
+    """Remove every file of the (point, chunk) ``pairs`` (they are recomputed whole)."""
+    for p, c in pairs:
+        st.discard_chunks(out, led.layout, [c], STORE_NAME, led.grid_index(p))
 
 
 def _codec():
@@ -155,11 +235,18 @@ def create_sweep_store(out: Path, led: SweepLedger, dims: tuple[str, ...],
         with warnings.catch_warnings():  # "consolidated metadata is not in the v3 spec"
             warnings.simplefilter("ignore")
             zarr.consolidate_metadata(str(tmp / STORE_NAME))
-        tled = SweepLedger(tmp / LEDGER_NAME, led.identity, lay, shape, set(), {})
+        led.base = st._base_files(tmp / STORE_NAME, lay, rewritten=("point_status",))
+        tled = SweepLedger(tmp / LEDGER_NAME, led.identity, lay, shape, set(), {}, {},
+                           led.base)
         tled.save()
         if out.exists():
             out.rmdir()  # only an empty directory gets here
         os.replace(tmp, out)
+    except OSError as exc:
+        shutil.rmtree(tmp, ignore_errors=True)
+        raise StorageError(f"out={out}: {exc.strerror or exc} while creating the sweep "
+                           "store; nothing was written; choose a directory on a writable "
+                           "file system with free space") from None
     except BaseException:
         shutil.rmtree(tmp, ignore_errors=True)
         raise

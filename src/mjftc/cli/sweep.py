@@ -16,7 +16,7 @@ __all__ = ["register"]
 
 #: the command's options that are run_sweep's parameters of the same name
 _LIBRARY_PARAMS = ("set", "runs", "out", "seed", "zip", "chunk", "workers", "scheduler",
-                   "resume", "yes", "metric")
+                   "resume", "yes", "metric", "force_workers")
 
 
 def register(app: typer.Typer) -> None:
@@ -47,9 +47,12 @@ def register(app: typer.Typer) -> None:
         metric: Annotated[list[str] | None, typer.Option(
             "--metric", help="metric drawn over the sweep (repeat; default ise_e and "
             "tracking_error.rms)")] = None,
+        force_workers: Annotated[bool, typer.Option(
+            "--force-workers", help="allow more --workers than cores")] = False,
     ):
         """Parameter sweep: DIR/sweep.zarr, DIR/summary.json, DIR/points/, DIR/figures/."""
         from ..campaign import sweep_store
+        from ..errors import StorageError, UsageError
         from ..report.sweep_figures import DEFAULT_METRICS, run_sweep_with_figures
 
         prog, bar = _progress_bar("sweep")
@@ -70,12 +73,13 @@ def register(app: typer.Typer) -> None:
         try:
             if prog is not None:
                 prog.start()
-            with flag_terms(*_LIBRARY_PARAMS):
+            with flag_terms(*_LIBRARY_PARAMS, errors=(UsageError, StorageError)):
                 s = run_sweep_with_figures(
                     scenario, out, sets=list(sets), runs=runs, seed=seed, zip_=zip_,
                     chunk=chunk, workers=workers, scheduler=scheduler, resume=resume, yes=yes,
                     metrics=tuple(metric) if metric else DEFAULT_METRICS,
-                    on_plan=on_plan, progress=cb)
+                    on_plan=on_plan, progress=cb, force_workers=force_workers,
+                    notify=lambda m: typer.echo(f"note: {m}", err=True))
         except KeyboardInterrupt:
             if prog is not None:
                 prog.stop()

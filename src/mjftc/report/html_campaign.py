@@ -16,7 +16,7 @@ import tomllib
 from ..campaign import storage as st
 from .html_figures import campaign_svgs, figure_html, inline_svg
 from .html_page import Section, esc, fmt, table
-from .html_read import read_json, reading, unreadable
+from .html_read import damaged_store, read_json, reading, resume_fix, unreadable
 from .html_sections import STATS_COLS, certificate_block, scenario_block, stats_rows
 
 __all__ = ["campaign_sections"]
@@ -59,6 +59,10 @@ def campaign_sections(d: Path, Rendered):
         pb = build_problem(sc)
     n = _committed_runs(led)
     partial = not led.complete
+    cmd = attrs.get("command")
+    again = (cmd if "--resume" in cmd.split() else f"{cmd} --resume") if cmd else \
+        f"mjftc montecarlo SCENARIO --runs {lay.n_runs} --out {d} --resume"
+    fix = resume_fix(cmd, again)
     summary = None
     if n:
         sp = d / "summary.json"
@@ -69,12 +73,14 @@ def campaign_sections(d: Path, Rendered):
         if summary is None:
             from ..campaign.summary import compute_summary
 
-            with reading(d / st.STORE_NAME):
+            # the statistics come from the store: the files the ledger vouches for must be
+            # there (else NaN runs would be summarised as if committed)
+            damaged = st.verify(d, led)
+            if damaged:
+                raise damaged_store(d / st.STORE_NAME, [f"chunk {c}" for c in damaged], fix)
+            with reading(d / st.STORE_NAME, fix):
                 summary = compute_summary(d, problem=pb)
     banner = ""
-    cmd = attrs.get("command")
-    again = (cmd if "--resume" in cmd.split() else f"{cmd} --resume") if cmd else \
-        f"mjftc montecarlo SCENARIO --runs {lay.n_runs} --out {d} --resume"
     if partial:
         banner = (f'<div class="partial" id="partial" role="alert"><strong>PARTIAL</strong> '
                   f"&nbsp;This campaign did not finish: {len(led.completed)} of {lay.n_chunks} "

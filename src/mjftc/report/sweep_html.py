@@ -13,7 +13,7 @@ from pathlib import Path
 from ..campaign import sweep_store as ss
 from .html_figures import figure_html, inline_svg, svg_text
 from .html_page import Section, details, esc, fmt, table
-from .html_read import read_json, reading, unreadable
+from .html_read import damaged_store, read_json, reading, resume_fix, unreadable
 from .html_sections import STATS_COLS, scenario_block, stats_rows
 
 __all__ = ["is_sweep", "render_sweep"]
@@ -37,7 +37,16 @@ def _summary(d: Path, led: ss.SweepLedger) -> tuple[dict, bool]:
 
     with reading(d / ss.STORE_NAME):
         grp = zarr.open_group(str(d / ss.STORE_NAME), mode="r", zarr_format=3)
-        plan = plan_from_store(d, led, dict(grp.attrs))
+        attrs = dict(grp.attrs)
+    fix = resume_fix(attrs.get("command"), f"mjftc sweep SCENARIO --set ... --runs "
+                                           f"{led.layout.n_runs} --out {d} --resume")
+    # the statistics come from the store: the files the ledger vouches for must be there
+    damaged = ss.verify(d, led)
+    if damaged:
+        raise damaged_store(d / ss.STORE_NAME, [f"point {p} chunk {c}" for p, c in damaged],
+                            fix)
+    with reading(d / ss.STORE_NAME, fix):
+        plan = plan_from_store(d, led, attrs)
         return summarize_sweep(d, plan, led, grp, write=False), not led.complete
 
 
