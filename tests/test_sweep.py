@@ -1,5 +1,5 @@
 """``mjftc sweep``: the grid, each point against a campaign of the scenario edited by hand,
-common random numbers, failing points, resume after SIGKILLs, bad input, the report.
+common random numbers, failing points, resume after ten SIGKILLs, bad input, the report.
 
 References, independent of the sweep code: grids written out by hand and by nested loops;
 ``run_campaign`` on a scenario edited here field by field (the generator scaled here); the
@@ -308,44 +308,54 @@ def _wait_commits(p, out: Path, n: int, timeout: float = 120.0) -> None:
         time.sleep(0.002)
 
 
-def test_sigkill_at_random_times_then_resume_equals_uninterrupted(tmp_path):
-    """Five SIGKILLs at seeded random moments: during start-up or store creation, after a
-    random number of further commits plus a random delay (chunk writes, ledger commits),
-    and after the last commit (the point summaries, the store's statuses, summary.json, the
-    figure); each run after the first is a --resume, and a last --resume completes the sweep
-    to the uninterrupted store, summary and point files."""
+def test_sigkill_at_random_times_then_resume_equals_uninterrupted(tmp_path, monkeypatch):
+    """Ten SIGKILLs at seeded random moments, each of a fresh sweep: during start-up, while
+    the store is created (a random delay after its directory or staging directory appears),
+    after a random number of commits plus a random delay (chunk writes, ledger commits),
+    and after the last commit (the point summaries, the store's statuses, summary.json,
+    the figure); each then completed by a resume (in this process: run_sweep, what the
+    command runs, without redrawing the figure) to the uninterrupted store, summary and
+    point files, bit for bit."""
+    from test_campaign_integrity import _kill_at
+
+    from mjftc.report.sweep_figures import DEFAULT_METRICS
+
+    monkeypatch.setenv("MJFTC_KERNEL_SPECIALIZE", "0")  # one kernel, no background compile
     toml = _write(_lin(horizon=1.0), tmp_path / "lin.toml")
-    common = [*MJFTC, "sweep", str(toml), "--set", "controller.kp=9,16", "--runs", "300",
+    common = ["sweep", str(toml), "--set", "controller.kp=9,16", "--runs", "200",
               "--chunk", "10", "--seed", "3"]
-    r = subprocess.run([*common, "--out", str(tmp_path / "ref")], capture_output=True,
+    r = subprocess.run([*MJFTC, *common, "--out", str(tmp_path / "ref")], capture_output=True,
                        text=True)
     assert r.returncode == 0, r.stderr
-    out = tmp_path / "killed"
     rng = np.random.default_rng(15)
     seen = []
-    for moment in ("start", "chunks", "chunks", "chunks", "end"):
-        args = [*common, "--out", str(out)] + (["--resume"] if out.exists() else [])
-        p = subprocess.Popen(args, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
-                             start_new_session=True)
-        if moment == "start":
-            time.sleep(rng.uniform(0.2, 1.5))
-        elif moment == "chunks":
-            _wait_commits(p, out, _completed(out) + int(rng.integers(1, 12)))
-            time.sleep(rng.uniform(0.0, 0.05))
+    moments = ("start", "creation", *["chunks"] * 7, "end")
+    for k, moment in enumerate(moments):
+        out = tmp_path / f"k{k}"
+        if moment == "creation":
+            _kill_at([*common, "--out", out], float(rng.uniform(0.0, 0.1)), out)
         else:
-            _wait_commits(p, out, 60)
-            time.sleep(rng.uniform(0.0, 0.5))
-        os.killpg(p.pid, signal.SIGKILL)  # the CLI and anything it started
-        p.wait()
-        seen.append(_completed(out))
-    assert seen == sorted(seen)  # commits are never lost
-    assert seen[1] > 0, seen  # killed after a commit, not before
-    r = subprocess.run([*common, "--out", str(out), "--resume"], capture_output=True,
-                       text=True)
-    assert r.returncode == 0, r.stderr
-    led = json.loads((out / "ledger.json").read_text())
-    assert sorted(map(tuple, led["completed"])) == [(p, c) for p in range(2) for c in range(30)]
-    _stores_equal(tmp_path / "ref", out)
+            p = subprocess.Popen([*MJFTC, *common, "--out", str(out)],
+                                 stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
+                                 start_new_session=True)
+            if moment == "start":
+                time.sleep(rng.uniform(0.2, 1.0))
+            else:
+                _wait_commits(p, out, 40 if moment == "end" else int(rng.integers(1, 40)))
+                time.sleep(rng.uniform(0.0, 0.5 if moment == "end" else 0.05))
+            if p.poll() is None:
+                os.killpg(p.pid, signal.SIGKILL)  # the CLI and anything it started
+            p.wait()
+        seen.append(_completed(out) if out.exists() else -1)
+        run_sweep(toml, out, sets=["controller.kp=9,16"], runs=200, chunk=10, seed=3,
+                  resume=out.exists(), figure_metrics=DEFAULT_METRICS)
+        _stores_equal(tmp_path / "ref", out)
+        led = json.loads((out / "ledger.json").read_text())
+        assert sorted(map(tuple, led["completed"])) == [(q, c) for q in range(2)
+                                                         for c in range(20)]
+    assert not [x for x in tmp_path.iterdir() if x.name.endswith(".staging")]
+    assert min(seen) <= 0 and any(0 < n < 40 for n in seen), seen  # before and between commits
+    print("pairs committed at each kill (-1: before the directory):", seen)
 
 
 def test_worker_processes_and_dask_match_in_process(tmp_path, dask_cluster, monkeypatch):  # noqa: F811
