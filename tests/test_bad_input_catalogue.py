@@ -20,26 +20,16 @@ from pathlib import Path
 
 import pytest
 import tomli_w
+from conftest import MATRICES
 
 from mjftc.cli.app import run
 
-#: a small matrices scenario (the structure of tests/test_campaign.py's linear example)
+#: conftest's small matrices scenario (the structure of tests/test_campaign.py's linear
+#: example), with signals, pole-placed gains and a short horizon
 BASE = {
-    "name": "small",
-    "plant": {
-        "kind": "matrices", "states": ["a", "b", "va", "vb"],
-        "units": ["rad", "rad", "rad/s", "rad/s"],
-        "A": [[[0, 0, 1, 0], [0, 0, 0, 1], [-4, 0, -0.4, 0], [0, -9, 0, -0.6]],
-              [[0, 0, 1, 0], [0, 0, 0, 1], [-1, 0.5, -0.2, 0], [0, -2, 0, -0.1]]],
-        "B": [[[0, 0], [0, 0], [2, 0], [0, 3]], [[0, 0], [0, 0], [1, 0], [0.5, 1.5]]],
-        "C": [[1, 0, 0, 0], [0, 1, 0, 0], [0, 0, 1, 0], [0, 0, 0, 1]],
-        "F": [[0, 0], [0, 0], [1, 0], [0, 1]],
-    },
-    "markov": {"generator": [[-2.0, 2.0], [3.0, -3.0]], "initial_mode": 1},
-    "initial": {"x": [0.3, -0.2, 0.1, 0.0]},
+    **copy.deepcopy(MATRICES),
     "channels": {"g": ["0.5", "-0.3"], "f": ["0", "0"]},
     "observer": {"law": "fafe", "zeta": 0.0, "poles": [-6.0, -7.0, -8.0, -9.0, -10.0, -11.0]},
-    "controller": {"law": "pd", "kp": 9.0, "kd": 6.0},
     "simulation": {"horizon": 0.2, "control_rate": 1000.0, "substeps": 1, "seed": 5},
 }
 
