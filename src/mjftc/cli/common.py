@@ -17,6 +17,15 @@ __all__ = ["fail", "guarded", "flag_terms", "to_flags", "Scenario_", "compile_no
            "check_out"]
 
 Scenario_ = Annotated[str, typer.Argument(help="TOML path or packaged scenario name")]
+# the campaign options `montecarlo` and `sweep` share
+Seed_ = Annotated[int | None, typer.Option(help="overrides simulation.seed")]
+Chunk_ = Annotated[int, typer.Option(help="runs per chunk (commit unit)")]
+Workers_ = Annotated[int, typer.Option(
+    help="local workers: 1 runs in this process, W > 1 in W processes")]
+Scheduler_ = Annotated[str | None, typer.Option(
+    help="Dask scheduler address, e.g. tcp://127.0.0.1:8786")]
+ForceWorkers_ = Annotated[bool, typer.Option(
+    "--force-workers", help="allow more --workers than cores")]
 
 
 def fail(exc: MjftcError):

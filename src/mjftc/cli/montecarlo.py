@@ -11,7 +11,17 @@ from typing import Annotated
 import typer
 
 from ..errors import StorageError, UsageError
-from .common import Scenario_, compile_notice, flag_terms, guarded
+from .common import (
+    Chunk_,
+    ForceWorkers_,
+    Scenario_,
+    Scheduler_,
+    Seed_,
+    Workers_,
+    compile_notice,
+    flag_terms,
+    guarded,
+)
 
 __all__ = ["register"]
 
@@ -64,16 +74,13 @@ def register(app: typer.Typer) -> None:
         scenario: Scenario_,
         runs: Annotated[int, typer.Option("--runs", help="number of runs N")],
         out: Annotated[Path, typer.Option("--out", help="campaign directory")],
-        seed: Annotated[int | None, typer.Option(help="overrides simulation.seed")] = None,
-        chunk: Annotated[int, typer.Option(help="runs per chunk (commit unit)")] = 256,
-        workers: Annotated[int, typer.Option(
-            help="local workers: 1 runs in this process, W > 1 in W processes")] = 1,
-        scheduler: Annotated[str | None, typer.Option(
-            help="Dask scheduler address, e.g. tcp://127.0.0.1:8786")] = None,
+        seed: Seed_ = None,
+        chunk: Chunk_ = 256,
+        workers: Workers_ = 1,
+        scheduler: Scheduler_ = None,
         resume: Annotated[bool, typer.Option("--resume", help="complete missing chunks of an "
                                              "existing campaign in --out")] = False,
-        force_workers: Annotated[bool, typer.Option(
-            "--force-workers", help="allow more --workers than cores")] = False,
+        force_workers: ForceWorkers_ = False,
     ):
         """Monte Carlo campaign: DIR/campaign.zarr, DIR/summary.json, DIR/figures/."""
         from ..campaign import storage

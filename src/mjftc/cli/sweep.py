@@ -9,7 +9,17 @@ from typing import Annotated
 
 import typer
 
-from .common import Scenario_, compile_notice, flag_terms, guarded
+from .common import (
+    Chunk_,
+    ForceWorkers_,
+    Scenario_,
+    Scheduler_,
+    Seed_,
+    Workers_,
+    compile_notice,
+    flag_terms,
+    guarded,
+)
 from .montecarlo import _progress_bar
 
 __all__ = ["register"]
@@ -32,14 +42,12 @@ def register(app: typer.Typer) -> None:
             "or log:a:b:n; repeat for a grid")],
         runs: Annotated[int, typer.Option("--runs", help="runs per point N")],
         out: Annotated[Path, typer.Option("--out", help="sweep directory")],
-        seed: Annotated[int | None, typer.Option(help="overrides simulation.seed")] = None,
+        seed: Seed_ = None,
         zip_: Annotated[bool, typer.Option("--zip", help="the i-th values of every --set "
                                            "together instead of the Cartesian product")] = False,
-        chunk: Annotated[int, typer.Option(help="runs per chunk (commit unit)")] = 256,
-        workers: Annotated[int, typer.Option(
-            help="local workers: 1 runs in this process, W > 1 in W processes")] = 1,
-        scheduler: Annotated[str | None, typer.Option(
-            help="Dask scheduler address, e.g. tcp://127.0.0.1:8786")] = None,
+        chunk: Chunk_ = 256,
+        workers: Workers_ = 1,
+        scheduler: Scheduler_ = None,
         resume: Annotated[bool, typer.Option("--resume", help="complete the missing points "
                                              "and chunks of an existing sweep in --out")] = False,
         yes: Annotated[bool, typer.Option("--yes", help="run a sweep estimated above the "
@@ -47,8 +55,7 @@ def register(app: typer.Typer) -> None:
         metric: Annotated[list[str] | None, typer.Option(
             "--metric", help="metric drawn over the sweep (repeat; default ise_e and "
             "tracking_error.rms)")] = None,
-        force_workers: Annotated[bool, typer.Option(
-            "--force-workers", help="allow more --workers than cores")] = False,
+        force_workers: ForceWorkers_ = False,
     ):
         """Parameter sweep: DIR/sweep.zarr, DIR/summary.json, DIR/points/, DIR/figures/."""
         from ..campaign import sweep_store
