@@ -209,16 +209,7 @@ def kernel_source(st: Structure) -> str:
         params(", ".join(ARG_NAMES[k:k + 8]) + ",")
     blocks["PARAMS"] = params
     blocks["ARGS"] = params
-    out = []
-    for line in tmpl.splitlines(keepends=True):
-        s = line.strip()
-        if s.startswith("#@"):
-            blk = blocks[s[2:]]
-            indent = line[: len(line) - len(line.lstrip())]
-            out.append(blk if isinstance(blk, str) else blk.text(indent))
-        else:
-            out.append(line)
-    return "".join(out)
+    return _complete(tmpl, blocks)
 
 
 def _path(st: Structure) -> Path:
