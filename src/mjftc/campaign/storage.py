@@ -36,6 +36,7 @@ import json
 import math
 import os
 import shutil
+from contextlib import contextmanager
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -344,6 +345,54 @@ def _codec():
     return BloscCodec(cname="lz4", clevel=1, shuffle="shuffle")
 
 
+@contextmanager
+def building(out: Path, what: str):
+    """Build a store directory: yields a staging directory beside ``out`` (absent or an
+    empty directory), renamed into place when the block ends; on any error it is removed,
+    and an OSError (read-only, no space) becomes one line naming ``out`` and ``what``."""
+    out = Path(out)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    tmp = staging_dir(out)
+    try:
+        yield tmp
+        if out.exists():
+            out.rmdir()  # only an empty directory gets here
+        os.replace(tmp, out)
+    except OSError as exc:
+        shutil.rmtree(tmp, ignore_errors=True)
+        raise StorageError(f"out={out}: {exc.strerror or exc} while creating the {what} "
+                           "store; nothing was written; choose a directory on a writable "
+                           "file system with free space") from None
+    except BaseException:
+        shutil.rmtree(tmp, ignore_errors=True)
+        raise
+
+
+def write_coordinates(g, lay: CampaignLayout) -> None:
+    """The coordinate arrays run, time, mode, axis and metric of a store's group."""
+    for name, vals, unit in (("run", np.arange(lay.n_runs), ""),
+                             ("time", np.arange(lay.n_time) * lay.record_step, "s"),
+                             ("mode", np.arange(1, lay.n_modes + 1), ""),
+                             ("axis", np.array(lay.axes, dtype=str), ""),
+                             ("metric", np.array(lay.metric_names, dtype=str), "")):
+        a = g.create_array(name, shape=vals.shape, chunks=vals.shape if vals.size else (1,),
+                           dtype=vals.dtype if name not in ("axis", "metric") else str,
+                           dimension_names=(name,))
+        a[...] = vals
+        a.attrs["units"] = unit
+
+
+def consolidate(store: Path) -> None:
+    """zarr's consolidated metadata of ``store`` (one read opens it)."""
+    import warnings
+
+    import zarr
+
+    with warnings.catch_warnings():  # "consolidated metadata is not in the v3 spec"
+        warnings.simplefilter("ignore")
+        zarr.consolidate_metadata(str(store))
+
+
 def create_store(out: Path, lay: CampaignLayout, attrs: dict, scenario_hash: str,
                  seed: int) -> Ledger:
     """Create ``out`` (absent or an empty directory) with an empty store and ledger, atomically.
@@ -353,9 +402,7 @@ def create_store(out: Path, lay: CampaignLayout, attrs: dict, scenario_hash: str
     import zarr
 
     out = Path(out)
-    out.parent.mkdir(parents=True, exist_ok=True)
-    tmp = staging_dir(out)
-    try:
+    with building(out, "campaign") as tmp:
         g = zarr.open_group(str(tmp / STORE_NAME), mode="w", zarr_format=3)
         g.attrs.update({**attrs, **provenance.record(scenario_hash)})
         for name, (dims, shape, chunks, dtype, fill) in _variables(lay).items():
@@ -363,43 +410,19 @@ def create_store(out: Path, lay: CampaignLayout, attrs: dict, scenario_hash: str
                                dimension_names=dims, compressors=_codec())
             unit, desc = _DOC[name]
             a.attrs.update({"units": unit, "description": desc})
-        for name, vals, unit in (("run", np.arange(lay.n_runs), ""),
-                                 ("time", np.arange(lay.n_time) * lay.record_step, "s"),
-                                 ("mode", np.arange(1, lay.n_modes + 1), ""),
-                                 ("axis", np.array(lay.axes, dtype=str), ""),
-                                 ("metric", np.array(lay.metric_names, dtype=str), "")):
-            a = g.create_array(name, shape=vals.shape, chunks=vals.shape if vals.size else (1,),
-                               dtype=vals.dtype if name not in ("axis", "metric") else str,
-                               dimension_names=(name,))
-            a[...] = vals
-            a.attrs["units"] = unit
-        import warnings
-
-        with warnings.catch_warnings():  # "consolidated metadata is not in the v3 spec"
-            warnings.simplefilter("ignore")
-            zarr.consolidate_metadata(str(tmp / STORE_NAME))
+        write_coordinates(g, lay)
+        consolidate(tmp / STORE_NAME)
         led = Ledger(tmp / LEDGER_NAME, scenario_hash, int(seed), lay, set(),
                      base=_base_files(tmp / STORE_NAME, lay))
         led.save()
-        if out.exists():
-            out.rmdir()  # only an empty directory gets here
-        os.replace(tmp, out)
-    except OSError as exc:
-        shutil.rmtree(tmp, ignore_errors=True)
-        raise StorageError(f"out={out}: {exc.strerror or exc} while creating the campaign "
-                           "store; nothing was written; choose a directory on a writable "
-                           "file system with free space") from None
-    except BaseException:
-        shutil.rmtree(tmp, ignore_errors=True)
-        raise
     led.path = out / LEDGER_NAME
     return led
 
 
-def open_store(out: Path, mode: str = "r+"):
+def open_store(out: Path, mode: str = "r+", name: str = STORE_NAME):
     import zarr
 
-    return zarr.open_group(str(Path(out) / STORE_NAME), mode=mode, zarr_format=3)
+    return zarr.open_group(str(Path(out) / name), mode=mode, zarr_format=3)
 
 
 def write_chunk(group, lay: CampaignLayout, c: int, data: dict) -> None:

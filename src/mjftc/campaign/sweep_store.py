@@ -21,17 +21,14 @@ listed with its reason.
 from __future__ import annotations
 
 import json
-import os
-import shutil
-import warnings
 from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
 
 from .. import provenance
-from ..errors import StorageError, UsageError
-from ..io import atomic_write_text, read_input_text, staging_dir
+from ..errors import UsageError
+from ..io import atomic_write_text, read_input_text
 from . import storage as st
 
 __all__ = ["SweepLedger", "create_sweep_store", "open_sweep_ledger", "open_sweep_store",
@@ -181,10 +178,6 @@ def discard(out: Path, led: SweepLedger, pairs) -> None:
         st.discard_chunks(out, led.layout, [c], STORE_NAME, led.grid_index(p))
 
 
-def _codec():
-    return st._codec()
-
-
 def create_sweep_store(out: Path, led: SweepLedger, dims: tuple[str, ...],
                        coords: dict[str, tuple[tuple[str, ...], list[float]]],
                        attrs: dict) -> SweepLedger:
@@ -194,34 +187,22 @@ def create_sweep_store(out: Path, led: SweepLedger, dims: tuple[str, ...],
     import zarr
 
     out = Path(out)
-    out.parent.mkdir(parents=True, exist_ok=True)
     lay, shape = led.layout, led.shape
     one = (1,) * len(shape)
-    tmp = staging_dir(out)
-    try:
+    with st.building(out, "sweep") as tmp:
         g = zarr.open_group(str(tmp / STORE_NAME), mode="w", zarr_format=3)
         g.attrs.update({**attrs, **provenance.record(led.identity["base_hash"])})
         for name, (vdims, vshape, chunks, dtype, fill) in st._variables(lay).items():
             a = g.create_array(name, shape=shape + vshape, chunks=one + chunks, dtype=dtype,
                                fill_value=fill, dimension_names=dims + vdims,
-                               compressors=_codec())
+                               compressors=st._codec())
             unit, desc = st._DOC[name]
             a.attrs.update({"units": unit, "description": desc})
         status = g.create_array("point_status", shape=shape, chunks=shape, dtype=str,
                                 dimension_names=dims)
         status[...] = np.full(shape, "pending", dtype=object)
         status.attrs["description"] = "ok, or the reason the point failed (also in ledger.json)"
-        base = {"run": (np.arange(lay.n_runs), ""),
-                "time": (np.arange(lay.n_time) * lay.record_step, "s"),
-                "mode": (np.arange(1, lay.n_modes + 1), ""),
-                "axis": (np.array(lay.axes, dtype=str), ""),
-                "metric": (np.array(lay.metric_names, dtype=str), "")}
-        for name, (vals, unit) in base.items():
-            a = g.create_array(name, shape=vals.shape, chunks=vals.shape if vals.size else (1,),
-                               dtype=vals.dtype if name not in ("axis", "metric") else str,
-                               dimension_names=(name,))
-            a[...] = vals
-            a.attrs["units"] = unit
+        st.write_coordinates(g, lay)
         for name, (cdims, vals) in coords.items():
             v = np.asarray(vals, dtype=float)
             a = g.create_array(name, shape=v.shape, chunks=v.shape, dtype="float64",
@@ -232,32 +213,17 @@ def create_sweep_store(out: Path, led: SweepLedger, dims: tuple[str, ...],
             a = g.create_array("point", shape=shape, chunks=shape, dtype="int64",
                                dimension_names=dims)
             a[...] = np.arange(shape[0])
-        with warnings.catch_warnings():  # "consolidated metadata is not in the v3 spec"
-            warnings.simplefilter("ignore")
-            zarr.consolidate_metadata(str(tmp / STORE_NAME))
+        st.consolidate(tmp / STORE_NAME)
         led.base = st._base_files(tmp / STORE_NAME, lay, rewritten=("point_status",))
         tled = SweepLedger(tmp / LEDGER_NAME, led.identity, lay, shape, set(), {}, {},
                            led.base)
         tled.save()
-        if out.exists():
-            out.rmdir()  # only an empty directory gets here
-        os.replace(tmp, out)
-    except OSError as exc:
-        shutil.rmtree(tmp, ignore_errors=True)
-        raise StorageError(f"out={out}: {exc.strerror or exc} while creating the sweep "
-                           "store; nothing was written; choose a directory on a writable "
-                           "file system with free space") from None
-    except BaseException:
-        shutil.rmtree(tmp, ignore_errors=True)
-        raise
     led.path = out / LEDGER_NAME
     return led
 
 
 def open_sweep_store(out: Path, mode: str = "r+"):
-    import zarr
-
-    return zarr.open_group(str(Path(out) / STORE_NAME), mode=mode, zarr_format=3)
+    return st.open_store(out, mode, STORE_NAME)
 
 
 def write_point_chunk(group, led: SweepLedger, p: int, c: int, data: dict) -> None:
