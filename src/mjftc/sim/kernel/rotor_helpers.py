@@ -168,6 +168,16 @@ def _normal_pair(key, c):
     return rad * co, rad * s
 
 
+@numba.njit(**_opts)
+def _load_true(q, md, eff, C, effl, Ctl):
+    """Lane q's copies of what follows the true mode md: the rotor effectiveness and C."""
+    for i in range(effl.shape[0]):
+        effl[i, q] = eff[md, i]
+    for a in range(Ctl.shape[0]):
+        for j in range(Ctl.shape[1]):
+            Ctl[a, j, q] = C[md, a, j]
+
+
 @numba.njit(inline="always", **_opts)
 def _rhs_lane(phi, th, p, q, r, w0, w1, w2, w3, c0, c1, c2, c3, g0, g1, g2, kt0, kt1, kt2, kt3,
               dm0, dm1, dm2, dm3, geo, nonlin):

@@ -39,13 +39,14 @@ from mjftc.model.signals import STACK
 from mjftc.sim.kernel.lanes import (
     _TINY,
     LANES,
+    _advance,
     _eval_signals,
     _load_lane,
     _opts,
     _slog,
     _spow,
 )
-from mjftc.sim.kernel.rotor_helpers import _key, _normal_pair, _rhs_lane
+from mjftc.sim.kernel.rotor_helpers import _key, _load_true, _normal_pair, _rhs_lane
 
 #@HEADER
 
@@ -143,11 +144,7 @@ def _block(
         bend[q] = bpath_off[rr + 1]
         _load_lane(q, bmode[q], A, B, F, C, K, Phi, Gu, Ge, A21, A22, F2, B2pinv,
                    Al, Bl, Fl, Cl, Kl, Phl, Gul, Gel, A21l, A22l, F2l, B2l)
-        for i in range(4):
-            effl[i, q] = eff[mode[q], i]
-        for a in range(p):
-            for j in range(n):
-                Ctl[a, j, q] = C[mode[q], a, j]
+        _load_true(q, mode[q], eff, C, effl, Ctl)
     for q in range(nv):
         status[lo + q] = 0
         div_step[lo + q] = -1
@@ -189,19 +186,11 @@ def _block(
             nsw += 1 if (bptr[q] < bend[q] and bpath_t[bptr[q]] <= t) else 0
         for q in range(nl if nsw else 0):
             md = mode[q]
-            while ptr[q] < pend[q] and path_t[ptr[q]] <= t:
-                mode[q] = path_m[ptr[q]]
-                ptr[q] += 1
+            _advance(q, t, mode, ptr, path_t, path_m, pend[q])
             if mode[q] != md:
-                for i in range(4):
-                    effl[i, q] = eff[mode[q], i]
-                for a in range(p):
-                    for j in range(n):
-                        Ctl[a, j, q] = C[mode[q], a, j]
+                _load_true(q, mode[q], eff, C, effl, Ctl)
             bm = bmode[q]
-            while bptr[q] < bend[q] and bpath_t[bptr[q]] <= t:
-                bmode[q] = bpath_m[bptr[q]]
-                bptr[q] += 1
+            _advance(q, t, bmode, bptr, bpath_t, bpath_m, bend[q])
             if bmode[q] != bm:
                 _load_lane(q, bmode[q], A, B, F, C, K, Phi, Gu, Ge, A21, A22, F2, B2pinv,
                            Al, Bl, Fl, Cl, Kl, Phl, Gul, Gel, A21l, A22l, F2l, B2l)
@@ -292,15 +281,9 @@ def _block(
                 nsw += 1 if (ptr[q] < pend[q] and path_t[ptr[q]] <= tc[q]) else 0
             for q in range(nl if nsw else 0):
                 md = mode[q]
-                while ptr[q] < pend[q] and path_t[ptr[q]] <= tc[q]:
-                    mode[q] = path_m[ptr[q]]
-                    ptr[q] += 1
+                _advance(q, tc[q], mode, ptr, path_t, path_m, pend[q])
                 if mode[q] != md:
-                    for i in range(4):
-                        effl[i, q] = eff[mode[q], i]
-                    for a in range(p):
-                        for j in range(n):
-                            Ctl[a, j, q] = C[mode[q], a, j]
+                    _load_true(q, mode[q], eff, C, effl, Ctl)
             for q in range(nl):
                 nxt[q] = path_t[ptr[q]] if ptr[q] < pend[q] else math.inf
             if inner:
