@@ -178,14 +178,22 @@ class FAFEObserver(ObserverLaw):
     def emit_correct(e, ind, ctx) -> None:
         """Kernel lines of :meth:`correct` for one lane (inputs x_j, xh_j in registers)."""
         st = ctx.st
-        n, r, p = st.n, st.r, st.p
+        n, p = st.n, st.p
         for j in range(n):
             e(f"d_{j} = x_{j} - xh_{j}", ind)
         for a in range(p):
             ctx.sum(e, ind, f"ey_{a}", "0.0", [ctx.term("C", a, j, f"d_{j}") for j in range(n)])
             e(f"{ctx.w('EY', a)} = ey_{a}", ind)
-        for i in range(r):
-            ctx.sum(e, ind, f"s_{i}", "0.0", [ctx.term("K", i, j, f"ey_{j}") for j in range(p)])
+        FAFEObserver._emit_fault_estimate(e, ind, ctx)
+
+    @staticmethod
+    def _emit_fault_estimate(e, ind, ctx) -> None:
+        """ghat_k = eta_k + zeta K_i e_y,k (eq. (28) integrated), from the lane's ey_a; at
+        k = 0 eta_0 is set so that ghat_0 is the given value."""
+        st = ctx.st
+        for i in range(st.r):
+            ctx.sum(e, ind, f"s_{i}", "0.0",
+                    [ctx.term("K", i, j, f"ey_{j}") for j in range(st.p)])
             e(f"e_{i} = {ctx.w('ETAH', i)}", ind)
             e(f"e_{i} = e_{i} - zeta * s_{i} if kz else e_{i}", ind)
             e(f"{ctx.w('ETAH', i)} = e_{i}", ind)
@@ -197,17 +205,12 @@ class FAFEObserver(ObserverLaw):
         (``y(a)``: the expression of output a; sensors with noise and delay, the rotor
         vehicle's kernel), the lane's xh_j in registers: e_y = y - C_i xhat."""
         st = ctx.st
-        n, r, p = st.n, st.r, st.p
+        n, p = st.n, st.p
         for a in range(p):
             ctx.sum(e, ind, "cx", "0.0", [ctx.term("C", a, j, f"xh_{j}") for j in range(n)])
             e(f"ey_{a} = {y(a)} - cx", ind)
             e(f"{ctx.w('EY', a)} = ey_{a}", ind)
-        for i in range(r):
-            ctx.sum(e, ind, f"s_{i}", "0.0", [ctx.term("K", i, j, f"ey_{j}") for j in range(p)])
-            e(f"e_{i} = {ctx.w('ETAH', i)}", ind)
-            e(f"e_{i} = e_{i} - zeta * s_{i} if kz else e_{i}", ind)
-            e(f"{ctx.w('ETAH', i)} = e_{i}", ind)
-            e(f"{ctx.w('GH', i)} = e_{i} + zeta * s_{i}", ind)
+        FAFEObserver._emit_fault_estimate(e, ind, ctx)
 
     @staticmethod
     def emit_predict(e, ctx) -> None:
