@@ -204,12 +204,12 @@ def _block(
             for c in range(nsig_g):
                 v = tab_g[base, c]
                 for q in range(nl):
-                    gk[c, q] = v
+                    W[(O_GK + c) * L + q] = v  # flat rows: a vector store (gk[c] = v)
             for c in range(nsig_f):
                 v = (tab_f[base, c] + 4.0 * tab_f[base + S, c]
                      + tab_fl[base + 2 * S, c]) / 6.0
                 for q in range(nl):
-                    fk[c, q] = v
+                    W[(O_FK + c) * L + q] = v
         # ---- 1. output error e_y = C_i (x - xhat) and ghat_k = eta_k + zeta K_i e_y,k
         # (eq. (28) integrated; at k = 0 eta_0 is set so that ghat_0 is the given value);
         # the control law's errors z1, z1', z2
@@ -243,19 +243,20 @@ def _block(
                 o_mode[rec, lo + q] = mode[q]
             for q in range(nv if flight else 0):
                 o_bel[rec, lo + q] = bmode[q]
+            # (the work rows read flat, W[row * L + q]: unit stride the compiler can see)
             for i in range(n):
                 for q in range(nv):
-                    o_x[rec, i, lo + q] = x[i, q]
+                    o_x[rec, i, lo + q] = W[(O_X + i) * L + q]
                 for q in range(nv):
-                    o_xhat[rec, i, lo + q] = xh[i, q]
+                    o_xhat[rec, i, lo + q] = W[(O_XH + i) * L + q]
             for i in range(r):
                 for q in range(nv):
-                    o_g[rec, i, lo + q] = gk[i, q]
+                    o_g[rec, i, lo + q] = W[(O_GK + i) * L + q]
                 for q in range(nv):
-                    o_ghat[rec, i, lo + q] = gh[i, q]
+                    o_ghat[rec, i, lo + q] = W[(O_GH + i) * L + q]
             for i in range(m):
                 for q in range(nv):
-                    o_u[rec, i, lo + q] = u[i, q]
+                    o_u[rec, i, lo + q] = W[(O_U + i) * L + q]
             rec += 1
         if k == nsteps:
             break
@@ -268,9 +269,24 @@ def _block(
         while brk[ib] <= t:
             ib += 1
         inner = brk[ib] < tend
+        # the usual interval: no lane switches before t_{k+1} and no signal break inside,
+        # shared signals: every lane takes the one regular segment [t, t_{k+1}] straight
+        # away, with the h the bookkeeping below would compute, (t_{k+1} - t) / S (a switch
+        # exactly at t_{k+1} is taken after the interval, as below)
+        nearly = 0
         for q in range(nl):
+            nearly += 1 if nxt[q] < tend else 0
+        regular_all = (not per_run_signals) and (not inner) and nearly == 0
+        if regular_all:
+            hs = (tend - t) / S
+            for q in range(nl):
+                h[q] = hs
+        for q in range(nl if not regular_all else 0):
             tc[q] = t
         while True:
+            if regular_all:
+                #@PLANT
+                break
             # a lane takes its switches when it reaches them (rare: one vectorised count,
             # then a branch per lane only if some lane has one); the segment ends are then
             # computed for all lanes at once
@@ -313,9 +329,8 @@ def _block(
             if (not per_run_signals) and nreg == nl:
                 # every lane on the regular grid (no switch inside, shared signals): the
                 # forcing from the signal table, the whole RK4 in one loop over the lanes
-                #@PLANT
-                for q in range(nl):
-                    tc[q] = te[q]
+                # (the fast path above; here after a lane's switch exactly at t)
+                regular_all = True
                 continue
             for i in range(n):
                 for q in range(nl):
