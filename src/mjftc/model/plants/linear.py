@@ -59,13 +59,9 @@ class LinearPlant(Plant):
         """RK4 over the whole interval for every lane, the forcing from the signal table: one
         lane loop for B_i u, then one per RK4 sub-step (stage ends at the left limits)."""
         st = ctx.st
-        n, m = st.n, st.m
+        n = st.n
         kB, kF = st.kind("B"), st.kind("F")
-        e("for q in range(nl):")
-        ctx.load(e, 1, ("U", "u", m))
-        for i in range(n):
-            ctx.sum(e, 1, f"bu_{i}", "0.0", [ctx.term("B", i, j, f"u_{j}") for j in range(m)])
-            e(f"{ctx.w('BU', i)} = bu_{i}", 1)
+        LinearPlant.emit_bu(e, ctx)
         e("for st in range(S):")
         # table values at the stage times, and the constant entries times them (the product
         # once, outside the lane loop, as the generic branch forms it)
@@ -89,18 +85,51 @@ class LinearPlant(Plant):
         e(f"hq = {ctx.w('H')}", 2)
         ctx.load(e, 2, ("X", "x", n), ("BU", "bu", n))
         LinearPlant._emit_forcing(e, ctx)
+        LinearPlant._emit_rk4(e, 2, ctx)
+
+    @staticmethod
+    def emit_bu(e, ctx) -> None:
+        """One lane loop: (B_i u)_i of every lane into the work rows BU (held over the
+        interval)."""
+        st = ctx.st
+        n, m = st.n, st.m
+        e("for q in range(nl):")
+        ctx.load(e, 1, ("U", "u", m))
+        for i in range(n):
+            ctx.sum(e, 1, f"bu_{i}", "0.0", [ctx.term("B", i, j, f"u_{j}") for j in range(m)])
+            e(f"{ctx.w('BU', i)} = bu_{i}", 1)
+
+    @staticmethod
+    def emit_segment(e, ctx) -> None:
+        """One RK4 sub-step of every lane over its own segment (the interval cut at a switch
+        or a signal break): the lane's h from the row H, the forcing at its three stage times
+        from the rows FRC (the template forms them, in the order of :meth:`_emit_forcing`),
+        then the same stages as :meth:`emit_step`: the same bits as the regular step."""
+        n = ctx.st.n
+        e("for q in range(nl):")
+        e(f"hq = {ctx.w('H')}", 1)
+        ctx.load(e, 1, ("X", "x", n))
+        for sx in range(3):
+            for i in range(n):
+                e(f"f{sx}_{i} = {ctx.w('FRC', sx * n + i)}", 1)
+        LinearPlant._emit_rk4(e, 1, ctx)
+
+    @staticmethod
+    def _emit_rk4(e, ind, ctx) -> None:
+        """The four stages from x_i, hq and the forcing f{sx}_i, then x_i's new value."""
+        n = ctx.st.n
         src = [f"x_{j}" for j in range(n)]
         for stage, sx, cstep in ((1, 0, None), (2, 1, "0.5"), (3, 1, "0.5"), (4, 2, "1.0")):
             if cstep is not None:
                 for i in range(n):
-                    e(f"xs_{i} = x_{i} + {cstep} * hq * rk{stage - 1}_{i}", 2)
+                    e(f"xs_{i} = x_{i} + {cstep} * hq * rk{stage - 1}_{i}", ind)
                 src = [f"xs_{j}" for j in range(n)]
             for i in range(n):
-                ctx.sum(e, 2, f"rk{stage}_{i}", f"f{sx}_{i}",
+                ctx.sum(e, ind, f"rk{stage}_{i}", f"f{sx}_{i}",
                         [ctx.term("A", i, j, src[j]) for j in range(n)])
         for i in range(n):
             e(f"{ctx.w('X', i)} = x_{i} + (hq / 6.0) * (rk1_{i} + 2.0 * rk2_{i} + 2.0 * rk3_{i} "
-              f"+ rk4_{i})", 2)
+              f"+ rk4_{i})", ind)
 
     @staticmethod
     def _emit_forcing(e, ctx) -> None:

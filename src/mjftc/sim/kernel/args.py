@@ -85,7 +85,7 @@ class KernelArgs:
     div_step: np.ndarray
     div_state: np.ndarray
     # kind of each matrix entry over the modes (int8): 0 zero in every mode, 1 the same
-    # value in every mode, 2 varying (lanes._madd)
+    # value in every mode, 2 varying (the generic branch of the forcing reads kB, kF)
     kA: np.ndarray
     kB: np.ndarray
     kF: np.ndarray

@@ -207,6 +207,8 @@ def kernel_source(st: Structure) -> str:
               "MEASURE": sec.measure(st, w, ml), "MEASURE_Y": my, "CORRECT_MEASURED": corr,
               "CONTROL": sec.control(st, w, ml),
               "OBSERVER": sec.observer(st, w, ml), "PLANT": sec.plant(st, w, ml),
+              "PLANT_BU": sec.plant(st, w, ml, "emit_bu"),
+              "PLANT_SEGMENT": sec.plant(st, w, ml, "emit_segment"),
               "DIVERGE": sec.diverge(st, w)}
     tmpl = (Path(__file__).parent / "template.py").read_text()
     params = sec.Emit()

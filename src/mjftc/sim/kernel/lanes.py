@@ -130,20 +130,6 @@ def _spow(x, a):
 
 
 @numba.njit(**_opts)
-def _madd(acc, kind, M, Ml, i, j, v, jv, nl):
-    """acc[q] += M_{mode(q)}[i, j] * v[jv, q]: nothing for a structural zero (kind 0), one
-    broadcast value for an entry equal in every mode (1), the lane-major copy otherwise (2).
-    Skipping an exact zero and broadcasting an equal value leave every sum bit-identical."""
-    if kind == 1:
-        c = M[0, i, j]
-        for q in range(nl):
-            acc[q] += c * v[jv, q]
-    elif kind == 2:
-        for q in range(nl):
-            acc[q] += Ml[i, j, q] * v[jv, q]
-
-
-@numba.njit(**_opts)
 def _advance(q, tnow, mode, ptr, path_t, path_m, end):
     """Take every switch of lane q at or before tnow."""
     while ptr[q] < end and path_t[ptr[q]] <= tnow:

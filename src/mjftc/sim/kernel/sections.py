@@ -38,9 +38,8 @@ def rows(st) -> tuple[dict, dict]:
     w = {}
     o = 0
     for name, size in (("X", n), ("XH", n), ("ETAH", r), ("GH", r), ("EY", p), ("UF", m),
-                       ("U", m), ("FK", m), ("GK", r), ("ACC", 1), ("NXT", 1), ("TC", 1),
-                       ("TE", 1), ("H", 1), ("BU", n), ("XS", nz), ("KST", 4 * n),
-                       ("FRC", 3 * n), ("Z1", kk), ("Z1D", kk)):
+                       ("U", m), ("FK", m), ("GK", r), ("NXT", 1), ("TC", 1),
+                       ("TE", 1), ("H", 1), ("BU", n), ("FRC", 3 * n), ("Z1", kk), ("Z1D", kk)):
         w[name] = o
         o += max(size, 0)
     if any(law.kernel_state for law in _law_classes(st)):
@@ -248,10 +247,12 @@ def observer(st, w, ml) -> Emit:
     return e
 
 
-def plant(st, w, ml) -> Emit:
-    """The plant's interval on the regular grid, from the plant kind's code."""
+def plant(st, w, ml, part: str = "emit_step") -> Emit:
+    """The plant's interval on the regular grid, from the plant kind's code (``part``:
+    ``emit_step``; for an interval cut at a switch or a break, ``emit_bu`` and
+    ``emit_segment``, the same arithmetic on each lane's own segment)."""
     e = Emit()
-    _plant_law(st).emit_step(e, Ctx(st, w, ml))
+    getattr(_plant_law(st), part)(e, Ctx(st, w, ml))
     return e
 
 

@@ -70,7 +70,6 @@ from mjftc.sim.kernel.lanes import (
     _load_computer,
     _load_lane,
     _load_plant,
-    _madd,
     _opts,
     _spow,
 )
@@ -108,14 +107,11 @@ def _block(
     u = W2[O_U:O_U + m]
     fk = W2[O_FK:O_FK + m]
     gk = W2[O_GK:O_GK + r]
-    acc = W2[O_ACC]
     nxt = W2[O_NXT]  # time of the lane's next switch (inf: none)
     tc = W2[O_TC]
     te = W2[O_TE]
     h = W2[O_H]
     bu = W2[O_BU:O_BU + n]  # B_i u, constant over the interval
-    xs = W2[O_XS:O_XS + nz]
-    kst = W[O_KST * L:(O_KST + 4 * n) * L].reshape((4, n, L))
     frc = W[O_FRC * L:(O_FRC + 3 * n) * L].reshape((3, n, L))  # B (u + f) + F g
     mode = np.empty(L, np.int64)
     ptr = np.empty(L, np.int64)
@@ -332,13 +328,8 @@ def _block(
                 # (the fast path above; here after a lane's switch exactly at t)
                 regular_all = True
                 continue
-            for i in range(n):
-                for q in range(nl):
-                    acc[q] = 0.0
-                for j in range(m):
-                    _madd(acc, kB[i, j], B, Bl, i, j, u, j, nl)
-                for q in range(nl):
-                    bu[i, q] = acc[q]
+            # B_i u per lane (generated: the regular step's own loop)
+            #@PLANT_BU
             for st in range(S):
                 # forcing at the three stage times of this sub-step: B_i f(t_s) + F_i g(t_s)
                 # is summed in the same order on every path (zero, then the B terms, then
@@ -346,7 +337,6 @@ def _block(
                 for q in range(nl):
                     md = mode[q]
                     regular = ((not per_run_signals) and tc[q] == t and te[q] == tend)
-                    prm = params[:, min(lo + q, R - 1)]
                     for sidx in range(3):
                         if h[q] == 0.0:
                             for i in range(n):
@@ -354,19 +344,25 @@ def _block(
                             continue
                         if regular:
                             jt = 2 * S * k + 2 * st + sidx
-                            # the sub-step's end: the left limit (lt: table of them)
-                            ltf = tab_fl if sidx == 2 else tab_f
-                            ltg = tab_gl if sidx == 2 else tab_g
+                            # the sub-step's end: the left limit (tab_*l: table of them;
+                            # chosen per value, not as an array variable, which would count
+                            # references)
+                            lt = sidx == 2
                             for i in range(n):
                                 v = 0.0
                                 for c in range(nsig_f):
                                     if kB[i, c]:
-                                        v += B[md, i, c] * ltf[jt, c]
+                                        v += B[md, i, c] * (tab_fl[jt, c] if lt
+                                                            else tab_f[jt, c])
                                 for c in range(nsig_g):
                                     if kF[i, c]:
-                                        v += F[md, i, c] * ltg[jt, c]
+                                        v += F[md, i, c] * (tab_gl[jt, c] if lt
+                                                            else tab_g[jt, c])
                                 frc[sidx, i, q] = bu[i, q] + v
                             continue
+                        # (the view of the run's parameters only here: a view is an
+                        # atomic reference count on the shared array, twice)
+                        prm = params[:, min(lo + q, R - 1)]
                         ts_ = tc[q] + (st + 0.5 * sidx) * h[q]
                         # a sub-step's end sees the left limit of the signals, and the last
                         # one ends exactly at the segment's end (a break may be there)
@@ -383,25 +379,10 @@ def _block(
                             for j2 in range(nsig_g):
                                 v += F[md, i, j2] * sg[0, j2]
                             frc[sidx, i, q] = v
-                # RK4 stages: k1 at x, k2 and k3 at the midpoint, k4 at the end
-                for stage in range(4):
-                    sidx = 0 if stage == 0 else (1 if stage < 3 else 2)
-                    if stage > 0:
-                        cstep = 0.5 if stage < 3 else 1.0
-                        for i in range(n):
-                            for q in range(nl):
-                                xs[i, q] = x[i, q] + cstep * h[q] * kst[stage - 1, i, q]
-                    src = x if stage == 0 else xs
-                    for i in range(n):
-                        ks = kst[stage, i]  # the stage derivative is its own accumulator
-                        for q in range(nl):
-                            ks[q] = frc[sidx, i, q]
-                        for j in range(n):
-                            _madd(ks, kA[i, j], A, Al, i, j, src, j, nl)
-                for i in range(n):
-                    for q in range(nl):
-                        x[i, q] += (h[q] / 6.0) * (kst[0, i, q] + 2.0 * kst[1, i, q]
-                                                   + 2.0 * kst[2, i, q] + kst[3, i, q])
+                # the RK4 sub-step of every lane from its forcing rows and its own h
+                # (generated: the regular step's stages, one loop over the lanes; a lane
+                # with h = 0 keeps its x)
+                #@PLANT_SEGMENT
             for q in range(nl):
                 tc[q] = te[q]
         # a switch exactly at t_{k+1} holds from t_{k+1} on (right-continuous path)
