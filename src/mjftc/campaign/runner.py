@@ -398,7 +398,7 @@ def _run(out, exists, led, sc, pb, text, h, seed, runs, chunk, record_step, ex, 
     if progress:
         progress(done, total)
     if missing:
-        grp = st.open_store(out)
+        grp = st.ChunkFiles(out, lay)  # chunk files as zarr writes them, without zarr
         tasks = [(text, sc.base_dir, h, seed, *lay.bounds(c), rec_every, lay.metric_names,
                   spec, c) for c in missing]
         for c, data in ex.imap_unordered(compute_chunk, tasks, key=lambda a: a[-1]):

@@ -435,7 +435,8 @@ def open_store(out: Path, mode: str = "r+", name: str = STORE_NAME):
 
 
 def write_chunk(group, lay: CampaignLayout, c: int, data: dict) -> None:
-    """Write the arrays of chunk ``c`` into their (disjoint) region of every variable."""
+    """Write the arrays of chunk ``c`` into their (disjoint) region of every variable;
+    ``group``: a zarr group of the store or its :class:`ChunkFiles`."""
     lo, hi = lay.bounds(c)
     names = _variables(lay)
     for name, arr in data.items():
@@ -444,4 +445,203 @@ def write_chunk(group, lay: CampaignLayout, c: int, data: dict) -> None:
         a = group[name]
         if arr.shape[0] != hi - lo:
             raise ValueError(f"chunk {c}: {name} has {arr.shape[0]} runs, expected {hi - lo}")
-        a[lo:hi] = arr
+        if isinstance(a, _Direct) and a.chunks[0] == lay.chunk:
+            # one file per chunk of the other dimensions (the time blocks)
+            import itertools
+
+            rest = [range(0, n, k) for n, k in zip(a.shape[1:], a.chunks[1:], strict=True)]
+            for starts in itertools.product(*rest):
+                sl = tuple(slice(s, s + k) for s, k in zip(starts, a.chunks[1:], strict=True))
+                a.write_block((c, *(s // k for s, k in zip(starts, a.chunks[1:], strict=True))),
+                              arr[(slice(None), *sl)])
+        else:
+            a[lo:hi] = arr
+
+
+# ------------------------------------------------------------------ direct chunk files
+# A campaign chunk is written (and the summary reads the record) as zarr would, file for
+# file, without zarr's asynchronous machinery: for the arrays create_store makes (regular
+# grid, "/" chunk keys, bytes + Blosc codecs, no storage transformer) a chunk file is the
+# Blosc-compressed C-order bytes of the whole chunk (an edge chunk padded with the fill
+# value), and a chunk all of fill value has no file (zarr's write_empty_chunks=False).
+# Through zarr, one chunk's ten array writes cost 56 ms of CPU, of which 8 ms are the
+# compression (measured, 256 runs of the paper); about 1.9 CPU-s of a 10^4-run campaign.
+# An array of any other form (a store of another zarr or codec) goes through zarr.
+_DTYPES = {"float64": "<f8", "int64": "<i8", "int8": "i1", "bool": "?"}
+
+
+@dataclass(frozen=True)
+class _Direct:
+    """One array of a store, read and written chunk file by chunk file."""
+
+    root: Path
+    name: str
+    shape: tuple[int, ...]
+    chunks: tuple[int, ...]
+    dtype: np.dtype
+    fill: object
+    codec: object  # numcodecs.Blosc
+
+    def key(self, index) -> Path:
+        return self.root.joinpath(self.name, "c", *map(str, index))
+
+    def _is_fill(self, a: np.ndarray) -> bool:
+        if isinstance(self.fill, float) and math.isnan(self.fill):
+            return bool(np.isnan(a).all())
+        return bool((a == self.fill).all())
+
+    def write_block(self, index, block: np.ndarray) -> None:
+        """Chunk ``index`` from ``block`` (its in-bounds part), padded with the fill value."""
+        if block.shape != self.chunks:
+            full = np.full(self.chunks, self.fill, self.dtype)
+            full[tuple(slice(0, s) for s in block.shape)] = block
+            block = full
+        path = self.key(index)
+        if self._is_fill(block):
+            path.unlink(missing_ok=True)
+            return
+        data = self.codec.encode(np.ascontiguousarray(block, self.dtype))
+        path.parent.mkdir(parents=True, exist_ok=True)
+        _atomic_put(path, data)
+
+    def read_block(self, index) -> np.ndarray:
+        """The whole chunk ``index`` (fill value where it has no file)."""
+        try:
+            raw = self.key(index).read_bytes()
+        except FileNotFoundError:
+            return np.full(self.chunks, self.fill, self.dtype)
+        return np.frombuffer(self.codec.decode(raw), self.dtype).reshape(self.chunks)
+
+    def __getitem__(self, key):
+        """``a[...]``, ``a[lo:hi]``, ``a[:, t0:t1]``, ... (slices of step 1 only)."""
+        region = _region(key, self.shape)
+        if region is None:
+            raise TypeError(f"{self.name}: only slices of step 1 are read directly")
+        out = np.empty(tuple(b - a for a, b in region), self.dtype)
+        ranges = [range(a // c, (b + c - 1) // c) for (a, b), c in zip(region, self.chunks,
+                                                                     strict=True)]
+        import itertools
+
+        for index in itertools.product(*ranges):
+            blk = self.read_block(index)
+            src, dst = [], []
+            for (a, b), i, c in zip(region, index, self.chunks, strict=True):
+                lo, hi = max(a, i * c), min(b, (i + 1) * c)
+                src.append(slice(lo - i * c, hi - i * c))
+                dst.append(slice(lo - a, hi - a))
+            out[tuple(dst)] = blk[tuple(src)]
+        return out
+
+
+def _region(key, shape) -> list[tuple[int, int]] | None:
+    """(start, stop) per dimension of a basic index of slices (step 1) and one Ellipsis."""
+    key = key if isinstance(key, tuple) else (key,)
+    if sum(k is Ellipsis for k in key) > 1:
+        return None
+    if Ellipsis in key:
+        i = key.index(Ellipsis)
+        key = key[:i] + (slice(None),) * (len(shape) - len(key) + 1) + key[i + 1:]
+    key = key + (slice(None),) * (len(shape) - len(key))
+    if len(key) != len(shape) or not all(isinstance(k, slice) for k in key):
+        return None
+    out = []
+    for k, n in zip(key, shape, strict=True):
+        a, b, s = k.indices(n)
+        if s != 1:
+            return None
+        out.append((a, max(a, b)))
+    return out
+
+
+def _atomic_put(path: Path, data) -> None:
+    """As zarr's LocalStore puts a key: a temporary name beside it, then a rename."""
+    import uuid
+
+    tmp = path.with_suffix(f".{uuid.uuid4().hex}.partial")
+    try:
+        with open(tmp, "wb") as f:
+            f.write(data)
+        os.replace(tmp, path)
+    except BaseException:
+        tmp.unlink(missing_ok=True)
+        raise
+
+
+def _direct_array(root: Path, name: str) -> _Direct | None:
+    """The array ``name`` of the store at ``root`` for direct chunk files, or None when it
+    is not of the form create_store makes (then zarr reads and writes it)."""
+    try:
+        meta = json.loads((root / name / "zarr.json").read_text())
+        if meta.get("zarr_format") != 3 or meta.get("node_type") != "array":
+            return None
+        if meta.get("storage_transformers") or meta["chunk_grid"]["name"] != "regular":
+            return None
+        cke = meta["chunk_key_encoding"]
+        if cke["name"] != "default" or cke.get("configuration", {}).get("separator", "/") != "/":
+            return None
+        dt = _DTYPES.get(meta["data_type"])
+        codecs = meta["codecs"]
+        if dt is None or len(codecs) != 2 or codecs[0]["name"] != "bytes" \
+                or codecs[1]["name"] != "blosc":
+            return None
+        dtype = np.dtype(dt)
+        endian = codecs[0].get("configuration", {}).get("endian")
+        if dtype.itemsize > 1 and endian != "little":
+            return None
+        b = codecs[1]["configuration"]
+        shuffle = {"noshuffle": 0, "shuffle": 1, "bitshuffle": 2}[b["shuffle"]]
+        from numcodecs import Blosc
+
+        # the codec zarr's BloscCodec builds (zarr/codecs/blosc.py): the same bytes
+        codec = Blosc(cname=b["cname"], clevel=int(b["clevel"]), shuffle=shuffle,
+                      blocksize=int(b.get("blocksize", 0)), typesize=int(b["typesize"]))
+        fill = meta["fill_value"]
+        if dtype.kind == "f":
+            fill = {"NaN": math.nan, "Infinity": math.inf, "-Infinity": -math.inf}.get(
+                fill, fill)
+            if not isinstance(fill, (int, float)):
+                return None
+            fill = float(fill)
+        elif dtype.kind == "b":
+            if not isinstance(fill, bool):
+                return None
+        elif not isinstance(fill, int) or isinstance(fill, bool):
+            return None
+        return _Direct(root, name, tuple(meta["shape"]),
+                       tuple(meta["chunk_grid"]["configuration"]["chunk_shape"]), dtype, fill,
+                       codec)
+    except (OSError, ValueError, KeyError, TypeError, AttributeError, ImportError):
+        return None
+
+
+class ChunkFiles:
+    """The data arrays of a campaign store, written and read chunk file by chunk file
+    where their form allows (:class:`_Direct`), through zarr otherwise: what the campaign
+    writes its chunks to (:func:`write_chunk`) and its summary reads (``grp[name][...]``,
+    as of a zarr group)."""
+
+    def __init__(self, out: Path, lay: CampaignLayout, mode: str = "r+",
+                 store: str = STORE_NAME):
+        self.root = Path(out) / store
+        self.mode = mode
+        self.store = store
+        self.out = Path(out)
+        self._direct = {name: _direct_array(self.root, name) for name in _variables(lay)}
+        self._zarr = None
+
+    @property
+    def group(self):
+        if self._zarr is None:
+            self._zarr = open_store(self.out, self.mode, self.store)
+        return self._zarr
+
+    @property
+    def attrs(self):
+        return self.group.attrs
+
+    def __getitem__(self, name):
+        d = self._direct.get(name)
+        return d if d is not None else self.group[name]
+
+    def __contains__(self, name) -> bool:
+        return name in self._direct or name in self.group
