@@ -134,6 +134,18 @@ def _norm(a) -> np.ndarray:
     return np.sqrt(s)
 
 
+def _norm_of_difference(a, b) -> np.ndarray:
+    """:func:`_norm` of ``a - b`` without the (runs, time, c) difference: the same
+    operations on each component in the same order (the same bits)."""
+    d = a[..., 0] - b[..., 0]
+    s = d * d
+    for i in range(1, a.shape[-1]):
+        d = a[..., i] - b[..., i]
+        d *= d
+        s += d
+    return np.sqrt(s)
+
+
 def _nanmax(a, axis):
     import warnings
 
@@ -168,7 +180,7 @@ def batch_metrics(res, keep: dict | None = None) -> dict:
     z1 = x[:, :, :k] - pb.xd
     zn = _norm(z1)
     late = t >= 0.3 * pb.horizon
-    ex = _norm(x - xh)
+    ex = _norm_of_difference(x, xh)
     eg = g - gh
     egn = _norm(eg)
     if keep is not None:

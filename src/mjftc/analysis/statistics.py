@@ -38,8 +38,9 @@ def describe(v: np.ndarray) -> dict:
             "ci95": [mean - half, mean + half]}
 
 
-def _percentile_bands(a: np.ndarray, overwrite: bool = False) -> np.ndarray:
-    """(times, 3): the 5/50/95 % percentiles over runs (axis 0) of the finite values.
+def _percentile_bands(a: np.ndarray, overwrite: bool = False, axis: int = 0) -> np.ndarray:
+    """(times, 3): the 5/50/95 % percentiles over runs (axis 0, or ``axis`` 1 for an array
+    of (times, runs)) of the finite values.
 
     One vectorised partition when there is no NaN (the usual case); numpy's per-column
     nanpercentile otherwise (a diverged run is NaN after its divergence). Both use linear
@@ -49,10 +50,10 @@ def _percentile_bands(a: np.ndarray, overwrite: bool = False) -> np.ndarray:
     measured).
     """
     if np.isfinite(a).all():
-        return np.percentile(a, [5, 50, 95], axis=0, overwrite_input=overwrite).T
+        return np.percentile(a, [5, 50, 95], axis=axis, overwrite_input=overwrite).T
     with np.errstate(invalid="ignore"), warnings.catch_warnings():
         warnings.simplefilter("ignore", RuntimeWarning)  # all-NaN columns
-        return np.nanpercentile(a, [5, 50, 95], axis=0, overwrite_input=overwrite).T
+        return np.nanpercentile(a, [5, 50, 95], axis=axis, overwrite_input=overwrite).T
 
 
 def _p0(pb) -> np.ndarray:
