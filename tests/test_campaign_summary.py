@@ -218,3 +218,34 @@ def test_initial_mode_probabilities_follow_their_law():
     assert abs(frac - w[0]) < 4 * np.sqrt(w[0] * w[1] / n), frac
     pt, _ = transient_occupancy(pb, np.array([0.0, 0.5]))
     np.testing.assert_allclose(pt[0], w, rtol=1e-12)
+
+
+@pytest.mark.parametrize("bound", [None, 0.5])
+def test_summary_of_the_chunks_as_they_came_equals_the_store_read_back(tmp_path, monkeypatch,
+                                                                      bound):
+    """A new campaign's summary is reduced from its chunks as they finish (summary.Record,
+    chunks out of run order with two workers), never reading the record back; the same
+    store summarised from its files (as after --resume) gives every number bit for bit,
+    also with diverged runs (NaN after their divergence: bound 0.5 diverges about 3/4)."""
+    from mjftc.campaign import summary as S
+    from mjftc.campaign.runner import run_campaign
+
+    calls = []
+    real = S._time_pass
+
+    def counted(*a, **k):
+        calls.append(1)
+        return real(*a, **k)
+
+    monkeypatch.setattr(S, "_time_pass", counted)
+    sim = {} if bound is None else {"divergence_bound": bound}
+    out = tmp_path / "mc"
+    s = run_campaign(_scenario(**sim), out, runs=300, chunk=32, workers=2)
+    assert not calls  # the record was not read back
+    if bound is not None:
+        assert 0 < s["diverged"]["count"] < 300, s["diverged"]
+    again = S.compute_summary(out)
+    assert calls  # this one was
+    drop = {"mjftc_version", "command"}
+    got, want = ({k: v for k, v in S._jsonable(d).items() if k not in drop} for d in (s, again))
+    assert json.dumps(got) == json.dumps(want)

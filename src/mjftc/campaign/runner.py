@@ -36,7 +36,7 @@ from ..errors import StorageError, UsageError
 from ..scenario.schema import Scenario, dump_scenario, scenario_from_dict, scenario_hash
 from ..sim.budget import TIME_LIMIT
 from . import storage as st
-from .summary import summarize
+from .summary import Record, summarize
 
 __all__ = ["run_campaign", "compute_chunk", "summarize", "DEFAULT_CHUNK", "DEFAULT_RECORD_STEP"]
 
@@ -414,6 +414,11 @@ def _run(out, exists, led, sc, pb, text, h, seed, runs, chunk, record_step, ex, 
     done = total - sum(lay.bounds(c)[1] - lay.bounds(c)[0] for c in missing)
     if progress:
         progress(done, total)
+    # a new campaign's summary reduces the chunks as they come instead of reading the
+    # record back (summary.Record)
+    record = None
+    if not exists and Record.fits(lay):
+        record = Record(lay, told=not pb.idealised and lay.believed)
     if missing:
         grp = st.ChunkFiles(out, lay)  # chunk files as zarr writes them, without zarr
         tasks = [(text, sc.base_dir, h, seed, *lay.bounds(c), rec_every, lay.metric_names,
@@ -424,12 +429,15 @@ def _run(out, exists, led, sc, pb, text, h, seed, runs, chunk, record_step, ex, 
                 led.commit(c, st.chunk_files(out, lay, c))
             except OSError as exc:
                 raise _storage_error(out, led, exc) from None
+            if record is not None:
+                record.add(c, data)
+            del data
             lo, hi = lay.bounds(c)
             done += hi - lo
             if progress:
                 progress(done, total)
     try:
-        return summarize(out, problem=pb)
+        return summarize(out, problem=pb, record=record)
     except OSError as exc:
         raise _storage_error(out, led, exc) from None
 

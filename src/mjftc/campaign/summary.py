@@ -30,18 +30,20 @@ from ..io import atomic_write_text
 from ..scenario.schema import scenario_from_dict
 from . import storage as st
 
-__all__ = ["summarize", "compute_summary", "summary_of"]
+__all__ = ["summarize", "compute_summary", "summary_of", "Record"]
 
 
-def summarize(out: Path, problem=None) -> dict:
-    """Reduce the committed store in run order; write ``out/summary.json``."""
-    summary = compute_summary(out, problem)
+def summarize(out: Path, problem=None, record: Record | None = None) -> dict:
+    """Reduce the committed store in run order; write ``out/summary.json``. ``record``:
+    the campaign's chunks as this process computed them (:class:`Record`), reduced instead
+    of reading the record back when it holds every committed chunk."""
+    summary = compute_summary(out, problem, record)
     text = json.dumps(_jsonable(summary), indent=1) + "\n"
     atomic_write_text(Path(out) / "summary.json", text, durable=False)  # derived from the store
     return summary
 
 
-def compute_summary(out: Path, problem=None) -> dict:
+def compute_summary(out: Path, problem=None, record: Record | None = None) -> dict:
     """The summary of the committed chunks of the campaign in ``out``, written nowhere
     (``mjftc report`` of an unfinished campaign reads it)."""
     out = Path(out)
@@ -54,10 +56,10 @@ def compute_summary(out: Path, problem=None) -> dict:
 
         problem = build_problem(scenario_from_dict(tomllib.loads(attrs["scenario_toml"]),
                                                    "campaign scenario"))
-    return summary_of(grp, attrs, led, problem)
+    return summary_of(grp, attrs, led, problem, record)
 
 
-def summary_of(grp, attrs: dict, led: st.Ledger, pb) -> dict:
+def summary_of(grp, attrs: dict, led: st.Ledger, pb, record: Record | None = None) -> dict:
     """The summary of the committed chunks of ``led`` in the arrays of ``grp`` (a zarr group
     of a campaign store, or anything indexed the same way: a sweep's point,
     :mod:`.sweep_store`), with the store's attributes ``attrs`` and the problem ``pb``."""
@@ -68,7 +70,8 @@ def summary_of(grp, attrs: dict, led: st.Ledger, pb) -> dict:
     t = np.arange(T) * lay.record_step
     summary = _header(attrs, led, n)
     summary.update(_run_statistics(grp, sel, n, lay.metric_names))
-    tp = _time_pass(grp, lay, sel, n)
+    use = record is not None and n > 0 and record.covers(led)
+    tp = record.time_pass() if use else _time_pass(grp, lay, sel, n)
     with np.errstate(invalid="ignore", divide="ignore"):
         mean = tp["s1"] / tp["cnt"]
         var = (tp["s2"] - tp["cnt"] * mean**2) / (tp["cnt"] - 1)
@@ -86,11 +89,13 @@ def summary_of(grp, attrs: dict, led: st.Ledger, pb) -> dict:
     summary["occupancy"] = _occupancy(pb, grp, sel, n, lay.n_modes, t, occ_frac)
     summary["exact_second_moment"] = _exact_moment(pb, t, mean, half)
     if not pb.idealised and lay.believed and n:
-        summary["flight_computer"] = _told(pb, grp, sel, n, lay)
+        counts = (record.wrong, record.valid) if use else None
+        summary["flight_computer"] = _told(pb, grp, sel, n, lay, counts)
     return summary
 
 
-def _told(pb, grp, sel: np.ndarray, n: int, lay: st.CampaignLayout) -> dict:
+def _told(pb, grp, sel: np.ndarray, n: int, lay: st.CampaignLayout,
+          counts: tuple[np.ndarray, np.ndarray] | None = None) -> dict:
     """What the computer was told ([sensors], [mode_information]) and how often its mode was
     wrong: per run, the fraction of the record samples (before any divergence) at which
     believed_t differs from mode_t; mean, 95 % CI (normal approximation) and max over runs."""
@@ -98,7 +103,9 @@ def _told(pb, grp, sel: np.ndarray, n: int, lay: st.CampaignLayout) -> dict:
     idx = np.flatnonzero(sel)
     wrong = np.zeros(n)
     valid = np.zeros(n)
-    for t0 in range(0, lay.n_time, lay.time_chunk):
+    if counts is not None:  # a Record's, of all runs (integer counts: the same numbers)
+        wrong, valid = counts
+    for t0 in range(0, lay.n_time, lay.time_chunk) if counts is None else ():
         t1 = min(lay.n_time, t0 + lay.time_chunk)
         md = np.asarray(grp["mode_t"][:, t0:t1])
         bl = np.asarray(grp["believed_t"][:, t0:t1])
@@ -162,6 +169,93 @@ def _run_statistics(grp, sel: np.ndarray, n: int, metric_names) -> dict:
     out["ise_e"] = {**describe(ise), "units": "s",
                     "definition": "int_0^T ||e||^2 dt, trapezoid rule on the record"}
     return out
+
+
+class Record:
+    """What :func:`_time_pass` takes from the record, gathered from the chunks as the
+    campaign computes them (in the process that writes the store), so that its summary
+    does not read the record back: the sums of ||e||^2 and its square in run order (the
+    chunks are added in run order whatever order they finish in: out-of-order ones wait),
+    the mode counts, and the series of the percentile bands (||e|| and each attitude
+    axis, one (times, runs) array each, filled chunk by chunk). The same numbers as the
+    store's pass, bit for bit (the same element-wise operations, the same sequential sums
+    over the runs; tested).
+
+    Held only when the series fit in storage.BLOCK_MEMORY (:meth:`fits`: the summary's
+    budget for the record in memory; 10^4 runs of the paper hold 305 MiB), and used only
+    when it holds every committed chunk (not after ``--resume``)."""
+
+    def __init__(self, lay: st.CampaignLayout, told: bool = False):
+        T, M = lay.n_time, lay.n_modes
+        self.lay = lay
+        self.s1, self.s2, self.cnt, self.nocc = (np.zeros(T) for _ in range(4))
+        self.occ_t = np.zeros((T, M))
+        self.told = told
+        self.wrong = np.zeros(lay.n_runs)
+        self.valid = np.zeros(lay.n_runs)
+        self.chunks: set[int] = set()
+        self._next = 0  # the next chunk in run order whose ||e||^2 joins the sums
+        self._waiting: dict[int, np.ndarray] = {}
+        # the series of the bands, (times, runs) each (pages taken as the chunks fill them)
+        self._series = [np.empty((T, lay.n_runs)) for _ in range(len(lay.axes) + 1)]
+
+    @staticmethod
+    def fits(lay: st.CampaignLayout) -> bool:
+        return lay.n_runs * lay.n_time * (len(lay.axes) + 1) * 8 <= st.BLOCK_MEMORY
+
+    def covers(self, led: st.Ledger) -> bool:
+        return self.chunks == set(led.completed) and self._next == self.lay.n_chunks
+
+    def add(self, c: int, data: dict) -> None:
+        """Chunk ``c``'s arrays (:func:`mjftc.campaign.runner.chunk_arrays`)."""
+        lo, hi = self.lay.bounds(c)
+        ex, eg = data["state_error_norm"], data["fault_error_norm"]
+        e2 = ex * ex + eg * eg
+        ok = np.isfinite(e2)
+        self.cnt += ok.sum(axis=0)
+        self._waiting[c] = np.where(ok, e2, 0.0)
+        del ok
+        with np.errstate(invalid="ignore"):
+            en = np.sqrt(e2)
+        att = data["attitude"]
+        self._series[0][:, lo:hi] = en.T
+        for j in range(att.shape[2]):
+            self._series[j + 1][:, lo:hi] = att[:, :, j].T
+        del en
+        md = data["mode_t"]
+        for i in range(self.lay.n_modes):
+            self.occ_t[:, i] += (md == i).sum(axis=0)
+        okm = md >= 0
+        self.nocc += okm.sum(axis=0)
+        if self.told:
+            self.wrong[lo:hi] = ((data["believed_t"] != md) & okm).sum(axis=1)
+            self.valid[lo:hi] = okm.sum(axis=1)
+        self.chunks.add(int(c))
+        while self._next in self._waiting:
+            ez = self._waiting.pop(self._next)
+            # the sums so far as the first row: numpy reduces axis 0 of a C-ordered block
+            # row after row, so the runs are added one after another as in _time_pass
+            buf = np.empty((ez.shape[0] + 1, ez.shape[1]))
+            buf[0] = self.s1
+            buf[1:] = ez
+            self.s1 = np.add.reduce(buf, axis=0)
+            buf[0] = self.s2
+            np.multiply(ez, ez, out=buf[1:])
+            self.s2 = np.add.reduce(buf, axis=0)
+            self._next += 1
+
+    def time_pass(self) -> dict:
+        """What :func:`_time_pass` returns, for all the runs; the series are released."""
+        names = ["error_norm"] + [f"attitude.{a}" for a in self.lay.axes]
+        # partitioned in place: the same order statistics as _time_pass's (the same bits)
+        bands_of = lambda a: _percentile_bands(a, overwrite=True, axis=1)  # noqa: E731
+        with ThreadPoolExecutor(2) as pool:  # partition releases the GIL (as _time_pass)
+            got = dict(zip(names, pool.map(bands_of, self._series), strict=True))
+        self._series = []
+        # in _time_pass's order (the order of the keys of summary.json)
+        bands = {k: got[k] for k in [*names[1:], names[0]]}
+        return {"s1": self.s1, "s2": self.s2, "cnt": self.cnt, "occ_t": self.occ_t,
+                "nocc": self.nocc, "bands": bands}
 
 
 def _time_pass(grp, lay: st.CampaignLayout, sel: np.ndarray, n: int) -> dict:
