@@ -5,8 +5,9 @@ parameters, the exact CTMC mode path) from its own generator ``run_rng(s, i)``
 (:mod:`mjftc.model.markov`), and the kernel computes each run independently of its batch, so
 every stored number of run i is the same bit for bit for any chunk size, worker count or
 executor. Chunks are committed to the store as they finish (:mod:`.storage`); the
-reductions of ``summary.json`` read the store afterwards in run order, never in completion
-order.
+reductions of ``summary.json`` take the runs in run order, never in completion order: a
+new campaign's as its chunks come (:class:`.summary.Record`, a chunk that finishes early
+waits for the ones before it), otherwise by reading the store back.
 
 What a campaign computes, and on which grid
 -------------------------------------------

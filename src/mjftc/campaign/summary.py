@@ -1,4 +1,5 @@
-"""``summary.json`` of a campaign: the committed store reduced in run order.
+"""``summary.json`` of a campaign: the committed store reduced in run order (a new
+campaign's chunks reduced as they come, :class:`Record`: the same numbers).
 
 Only committed chunks count (a killed chunk may have left stale regions). Everything over
 time is computed in one pass over the record, one time chunk of the store (all runs) in
@@ -9,9 +10,11 @@ independent of the chunk size, worker count and executor. The statistics are tho
 
 from __future__ import annotations
 
+import contextvars
 import json
 import math
 from concurrent.futures import ThreadPoolExecutor
+from contextlib import contextmanager
 from pathlib import Path
 
 import numpy as np
@@ -30,7 +33,22 @@ from ..io import atomic_write_text
 from ..scenario.schema import scenario_from_dict
 from . import storage as st
 
-__all__ = ["summarize", "compute_summary", "summary_of", "Record"]
+__all__ = ["summarize", "compute_summary", "summary_of", "Record", "beside_bands"]
+
+_BESIDE_BANDS: contextvars.ContextVar = contextvars.ContextVar("mjftc_beside_bands",
+                                                               default=None)
+
+
+@contextmanager
+def beside_bands(fn):
+    """Within the block, a new campaign's summary (:class:`Record`) calls ``fn(summary)``,
+    every key filled but "bands", while its percentile bands are computed on two threads:
+    what needs no band (figures) is done then, beside them."""
+    token = _BESIDE_BANDS.set(fn)
+    try:
+        yield
+    finally:
+        _BESIDE_BANDS.reset(token)
 
 
 def summarize(out: Path, problem=None, record: Record | None = None) -> dict:
@@ -68,10 +86,25 @@ def summary_of(grp, attrs: dict, led: st.Ledger, pb, record: Record | None = Non
     n = int(sel.sum())
     T = lay.n_time
     t = np.arange(T) * lay.record_step
+    use = record is not None and n > 0 and record.covers(led)
+    if use:  # the bands on two threads while this thread computes the rest
+        return _with_bands_started(record, grp, attrs, led, pb, sel, n, t)
+    return _assemble(grp, attrs, led, pb, sel, n, t, _time_pass(grp, lay, sel, n))
+
+
+def _with_bands_started(record, grp, attrs, led, pb, sel, n, t) -> dict:
+    with ThreadPoolExecutor(2) as pool:
+        tp = record.time_pass(pool)
+        return _assemble(grp, attrs, led, pb, sel, n, t, tp, record)
+
+
+def _assemble(grp, attrs: dict, led: st.Ledger, pb, sel: np.ndarray, n: int, t: np.ndarray,
+              tp: dict, record: Record | None = None) -> dict:
+    """The summary from the time pass ``tp`` (its "bands" a callable returning them when
+    they are being computed elsewhere: called last, the keys kept in their order)."""
+    lay = led.layout
     summary = _header(attrs, led, n)
     summary.update(_run_statistics(grp, sel, n, lay.metric_names))
-    use = record is not None and n > 0 and record.covers(led)
-    tp = record.time_pass() if use else _time_pass(grp, lay, sel, n)
     with np.errstate(invalid="ignore", divide="ignore"):
         mean = tp["s1"] / tp["cnt"]
         var = (tp["s2"] - tp["cnt"] * mean**2) / (tp["cnt"] - 1)
@@ -84,13 +117,21 @@ def summary_of(grp, attrs: dict, led: st.Ledger, pb, record: Record | None = Non
         "n": tp["cnt"].astype(int).tolist(),
         "definition": "pointwise mean of ||e(t)||^2 over runs, normal-approximation 95 % CI",
     }
-    summary["bands"] = {"percentiles": [5, 50, 95], "units": {"attitude": "rad"},
-                        **{k_: v.tolist() for k_, v in tp["bands"].items()}}
+    summary["bands"] = None  # filled last (its place in the key order kept)
     summary["occupancy"] = _occupancy(pb, grp, sel, n, lay.n_modes, t, occ_frac)
     summary["exact_second_moment"] = _exact_moment(pb, t, mean, half)
     if not pb.idealised and lay.believed and n:
-        counts = (record.wrong, record.valid) if use else None
+        counts = (record.wrong, record.valid) if record is not None else None
         summary["flight_computer"] = _told(pb, grp, sel, n, lay, counts)
+    if callable(tp["bands"]):  # being computed on other threads
+        beside = _BESIDE_BANDS.get()
+        if beside is not None:
+            beside(summary)
+        bands = tp["bands"]()
+    else:
+        bands = tp["bands"]
+    summary["bands"] = {"percentiles": [5, 50, 95], "units": {"attitude": "rad"},
+                        **{k_: v.tolist() for k_, v in bands.items()}}
     return summary
 
 
@@ -244,16 +285,21 @@ class Record:
             self.s2 = np.add.reduce(buf, axis=0)
             self._next += 1
 
-    def time_pass(self) -> dict:
-        """What :func:`_time_pass` returns, for all the runs; the series are released."""
+    def time_pass(self, pool) -> dict:
+        """What :func:`_time_pass` returns, for all the runs, but its "bands": a callable
+        that waits for them, computed meanwhile on ``pool`` (two threads: numpy's
+        partition releases the GIL, so the rest of the summary, the exact moment's 0.3 s
+        above all, runs beside them); the series are released."""
         names = ["error_norm"] + [f"attitude.{a}" for a in self.lay.axes]
         # partitioned in place: the same order statistics as _time_pass's (the same bits)
-        bands_of = lambda a: _percentile_bands(a, overwrite=True, axis=1)  # noqa: E731
-        with ThreadPoolExecutor(2) as pool:  # partition releases the GIL (as _time_pass)
-            got = dict(zip(names, pool.map(bands_of, self._series), strict=True))
+        futs = [pool.submit(_percentile_bands, a, True, 1) for a in self._series]
         self._series = []
-        # in _time_pass's order (the order of the keys of summary.json)
-        bands = {k: got[k] for k in [*names[1:], names[0]]}
+
+        def bands() -> dict:
+            got = dict(zip(names, (f.result() for f in futs), strict=True))
+            # in _time_pass's order (the order of the keys of summary.json)
+            return {k: got[k] for k in [*names[1:], names[0]]}
+
         return {"s1": self.s1, "s2": self.s2, "cnt": self.cnt, "occ_t": self.occ_t,
                 "nocc": self.nocc, "bands": bands}
 
