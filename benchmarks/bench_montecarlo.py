@@ -4,7 +4,8 @@
         [--repeats 3] [--phases]
 
 For each N: a full ``mjftc montecarlo`` campaign of the paper scenario (10 s at 1 kHz) in a
-fresh subprocess (wall time incl. process start-up, the numba cache load and the summary),
+fresh subprocess (wall time incl. process start-up, the numba cache load and the summary; its
+CPU seconds, user + system of the child),
 runs/s, trajectory-steps/s (N * 10^4 / wall) and the subprocess's peak RSS (ru_maxrss of
 the children). ``--big`` adds N = 10^5 (memory). Also the kernel alone (simulate_problem,
 in-process, warm) for N = 1024.
@@ -44,7 +45,10 @@ def campaign(N: int, workers: int, repeats: int = 1) -> dict:
     runs = [_campaign(N, workers) for _ in range(repeats)]
     walls = sorted(r["wall_s"] for r in runs)
     med = walls[len(walls) // 2]
-    return {"N": N, "wall_s": med, "wall_range_s": [walls[0], walls[-1]], "runs_per_s": N / med,
+    cpus = sorted(r["cpu_s"] for r in runs)
+    return {"N": N, "wall_s": med, "wall_range_s": [walls[0], walls[-1]],
+            "cpu_s": cpus[len(cpus) // 2], "cpu_range_s": [cpus[0], cpus[-1]],
+            "runs_per_s": N / med,
             "steps_per_s": N * 10_000 / med,
             "peak_rss_MiB": max(r["peak_rss_MiB"] for r in runs)}
 
@@ -91,6 +95,8 @@ def phases(N: int = 10_000) -> dict:
              (E, "kernel_for", E.kernel_for),
              timed(M, "chunk_arrays", "  of which the chunk's metrics and norms"),
              timed(st, "write_chunk", "store writes (main thread)"),
+             *([timed(M.Record, "add", "summary's reduction of the chunks (main thread)")]
+               if hasattr(M, "Record") else []),
              timed(M, "summarize", "summary.json"),
              timed(F, "write_figures", "figures")]
     E.kernel_for = kernel_timed
@@ -108,17 +114,20 @@ def _campaign(N: int, workers: int) -> dict:
     out = Path(tempfile.mkdtemp(prefix="bench_mc_")) / "mc"
     cmd = [str(BIN), "montecarlo", "paper", "--runs", str(N), "--out", str(out),
            "--workers", str(workers)]  # the default chunk (256 runs), as a user runs it
-    before = resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss
+    ru0 = resource.getrusage(resource.RUSAGE_CHILDREN)
+    before = ru0.ru_maxrss
     t0 = time.perf_counter()
     r = subprocess.run(cmd, capture_output=True, text=True)
     wall = time.perf_counter() - t0
-    after = resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss
+    ru1 = resource.getrusage(resource.RUSAGE_CHILDREN)
+    after = ru1.ru_maxrss
+    cpu = ru1.ru_utime - ru0.ru_utime + ru1.ru_stime - ru0.ru_stime
     if r.returncode:
         raise SystemExit(r.stderr)
     shutil.rmtree(out.parent, ignore_errors=True)
     steps = N * 10_000
-    return {"N": N, "wall_s": wall, "runs_per_s": N / wall, "steps_per_s": steps / wall,
-            "peak_rss_MiB": max(after, before) / 1024}
+    return {"N": N, "wall_s": wall, "cpu_s": cpu, "runs_per_s": N / wall,
+            "steps_per_s": steps / wall, "peak_rss_MiB": max(after, before) / 1024}
 
 
 def kernel_only(N: int = 1024, repeats: int = 3) -> dict:
@@ -188,12 +197,15 @@ def main():
     kos = [kernel_only(1024), kernel_only(10_000, 1)]
     pc = python_control_per_path()
     ph = phases() if a.phases else None
-    print("\n| N | wall [s] (median, range) | runs/s | trajectory-steps/s | peak RSS [MiB] |")
-    print("|---|---|---|---|---|")
+    print("\n| N | wall [s] (median, range) | CPU [s] (median, range) | runs/s "
+          "| trajectory-steps/s | peak RSS [MiB] |")
+    print("|---|---|---|---|---|---|")
     for r in rows:
         lo, hi = r["wall_range_s"]
-        print(f"| {r['N']} | {r['wall_s']:.2f} ({lo:.2f}-{hi:.2f}) | {r['runs_per_s']:.1f} "
-              f"| {r['steps_per_s']:.3g} | {r['peak_rss_MiB']:.0f} |")
+        clo, chi = r["cpu_range_s"]
+        print(f"| {r['N']} | {r['wall_s']:.2f} ({lo:.2f}-{hi:.2f}) | {r['cpu_s']:.2f} "
+              f"({clo:.2f}-{chi:.2f}) | {r['runs_per_s']:.1f} | {r['steps_per_s']:.3g} "
+              f"| {r['peak_rss_MiB']:.0f} |")
     for ko in kos:
         print(f"\nkernel only (simulate_problem, N = {ko['N']}, warm): {ko['wall_s']:.2f} s, "
               f"{ko['steps_per_s']:.3g} steps/s")

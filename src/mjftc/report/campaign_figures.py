@@ -17,6 +17,7 @@ import numpy as np
 from ..analysis.statistics import Z95
 from ..campaign import storage as st
 from ..campaign.runner import run_campaign
+from ..campaign.summary import beside_bands
 from ..io import atomic_write_bytes
 
 __all__ = ["write_figures", "run_campaign_with_figures"]
@@ -26,7 +27,9 @@ def run_campaign_with_figures(scenario, out: Path, *,
                               progress: Callable[[int, int], None] | None = None,
                               **kw) -> dict:
     """:func:`~mjftc.campaign.runner.run_campaign` (same arguments), then
-    :func:`write_figures`; matplotlib is imported while the chunks run."""
+    :func:`write_figures`; matplotlib is imported while the chunks run, and the two
+    figures that need no percentile band are drawn while the summary computes the bands
+    (:func:`mjftc.campaign.summary.beside_bands`), written after summary.json."""
     started = []
 
     def cb(done, total):
@@ -38,9 +41,23 @@ def run_campaign_with_figures(scenario, out: Path, *,
         if progress is not None:
             progress(done, total)
 
-    summary = run_campaign(scenario, out, progress=cb, **kw)
+    early: dict[str, bytes] = {}
+
+    def beside(summary):
+        # the two figures that need no percentile band, drawn while the bands are computed
+        # on two threads (their partition releases the GIL); written after summary.json
+        try:
+            t = np.asarray(summary["e2_t"]["t"])
+            early["ise_histogram.png"] = _png(_ise_histogram(Path(out), summary))
+            early["mode_occupancy.png"] = _png(_mode_occupancy(t, summary["occupancy"],
+                                                               summary["runs_completed"]))
+        except Exception:  # noqa: BLE001 - write_figures draws them again and reports it
+            early.clear()
+
+    with beside_bands(beside):
+        summary = run_campaign(scenario, out, progress=cb, **kw)
     try:
-        write_figures(out, summary)
+        _write_figures(out, summary, early)
     except OSError as exc:
         from ..errors import StorageError
 
@@ -81,27 +98,36 @@ def _campaign_system(out: Path):
 def write_figures(out: Path, summary: dict) -> list[Path]:
     """Percentile bands, the histogram of int ||e||^2 dt, mode occupancy (PNG); axes named
     and in the units of the campaign's system (the scenario recorded in its store)."""
+    return _write_figures(out, summary, {})
+
+
+def _write_figures(out: Path, summary: dict, drawn: dict[str, bytes]) -> list[Path]:
+    """:func:`write_figures`, the figures in ``drawn`` (name -> PNG) already drawn."""
     out = Path(out)
     fig_dir = out / "figures"
     fig_dir.mkdir(exist_ok=True)
     t = np.asarray(summary["e2_t"]["t"])
     n = summary["runs_completed"]
     plant = _campaign_system(out)
-    figs = [(_attitude_bands(t, summary["bands"], n, plant), "attitude_bands.png"),
-            (_error_bands(t, summary, n), "error_bands.png"),
-            (_ise_histogram(out, summary), "ise_histogram.png"),
-            (_mode_occupancy(t, summary["occupancy"], n), "mode_occupancy.png")]
-    return [_save(fig, fig_dir / name) for fig, name in figs]
+    figs = {"attitude_bands.png": lambda: _attitude_bands(t, summary["bands"], n, plant),
+            "error_bands.png": lambda: _error_bands(t, summary, n),
+            "ise_histogram.png": lambda: _ise_histogram(out, summary),
+            "mode_occupancy.png": lambda: _mode_occupancy(t, summary["occupancy"], n)}
+    paths = []
+    for name, draw in figs.items():
+        png = drawn[name] if name in drawn else _png(draw())
+        # derived from the store, like summary.json: atomic, no fsync
+        atomic_write_bytes(fig_dir / name, png, durable=False)
+        paths.append(fig_dir / name)
+    return paths
 
 
-def _save(fig, path: Path) -> Path:
-    """Derived from the store, like summary.json: atomic, no fsync."""
+def _png(fig) -> bytes:
     import io
 
     buf = io.BytesIO()
     fig.savefig(buf, format="png", dpi=110)
-    atomic_write_bytes(path, buf.getvalue(), durable=False)
-    return path
+    return buf.getvalue()
 
 
 def _attitude_bands(t: np.ndarray, B: dict, n: int, plant=None):
@@ -168,15 +194,15 @@ def _error_bands(t: np.ndarray, summary: dict, n: int):
 
 
 def _ise_histogram(out: Path, summary: dict):
-    import zarr
     from matplotlib.figure import Figure
 
-    grp = zarr.open_group(str(out / st.STORE_NAME), mode="r", zarr_format=3)
     led = st.open_ledger(out)
+    # the committed runs in run order, read chunk file by chunk file (storage.ChunkFiles)
+    ise = st.ChunkFiles(out, led.layout, mode="r")["ise_e"]
     vals = []
     for c in sorted(led.completed):
         lo, hi = led.layout.bounds(c)
-        vals.append(np.asarray(grp["ise_e"][lo:hi]))
+        vals.append(np.asarray(ise[lo:hi]))
     v = np.concatenate(vals) if vals else np.zeros(0)
     v = v[np.isfinite(v)]
     fig = Figure(figsize=(7, 4))
