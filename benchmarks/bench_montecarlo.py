@@ -97,8 +97,10 @@ def phases(N: int = 10_000) -> dict:
              timed(st, "write_chunk", "store writes (main thread)"),
              *([timed(M.Record, "add", "summary's reduction of the chunks (main thread)")]
                if hasattr(M, "Record") else []),
-             timed(M, "summarize", "summary.json"),
-             timed(F, "write_figures", "figures")]
+             timed(M, "summarize", "summary.json (and figures drawn beside its bands)"),
+             # what run_campaign_with_figures calls (write_figures before camp16)
+             timed(F, "_write_figures" if hasattr(F, "_write_figures") else "write_figures",
+                   "figures (after summary.json)")]
     E.kernel_for = kernel_timed
     out = Path(tempfile.mkdtemp(prefix="bench_ph_")) / "mc"
     t0 = time.perf_counter()
