@@ -19,8 +19,9 @@ Chunk files. The zarr chunk of every array is one campaign chunk along ``run``; 
 chunk writes a few files per variable, and the summary reads few, large files (one array
 of all metrics rather than one per metric: 80 small writes per chunk cost 0.24 s, measured).
 
-Commit protocol. Chunk c owns a disjoint set of chunk files; zarr's LocalStore writes each
-file atomically (temporary name + rename). A campaign chunk is committed when its id is added to
+Commit protocol. Chunk c owns a disjoint set of chunk files, each written atomically
+(temporary name + rename) as zarr's LocalStore writes it (:class:`ChunkFiles`: the same
+bytes, without zarr's machinery). A campaign chunk is committed when its id is added to
 ``DIR/ledger.json``, which is rewritten atomically after all its files are on disk, with
 their keys and byte sizes (and, at creation, those of the empty store's metadata and
 coordinates). A chunk that is not in the ledger (killed half-way) is recomputed and
