@@ -516,8 +516,10 @@ class _Direct:
     def __getitem__(self, key):
         """``a[...]``, ``a[lo:hi]``, ``a[:, t0:t1]``, ... (slices of step 1 only)."""
         region = _region(key, self.shape)
-        if region is None:
-            raise TypeError(f"{self.name}: only slices of step 1 are read directly")
+        if region is None:  # another kind of index: zarr reads it
+            import zarr
+
+            return np.asarray(zarr.open_array(str(self.root / self.name), mode="r")[key])
         out = np.empty(tuple(b - a for a, b in region), self.dtype)
         ranges = [range(a // c, (b + c - 1) // c) for (a, b), c in zip(region, self.chunks,
                                                                      strict=True)]
