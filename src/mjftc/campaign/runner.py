@@ -5,8 +5,9 @@ parameters, the exact CTMC mode path) from its own generator ``run_rng(s, i)``
 (:mod:`mjftc.model.markov`), and the kernel computes each run independently of its batch, so
 every stored number of run i is the same bit for bit for any chunk size, worker count or
 executor. Chunks are committed to the store as they finish (:mod:`.storage`); the
-reductions of ``summary.json`` read the store afterwards in run order, never in completion
-order.
+reductions of ``summary.json`` take the runs in run order, never in completion order: a
+new campaign's as its chunks come (:class:`.summary.Record`, a chunk that finishes early
+waits for the ones before it), otherwise by reading the store back.
 
 What a campaign computes, and on which grid
 -------------------------------------------
@@ -36,7 +37,7 @@ from ..errors import StorageError, UsageError
 from ..scenario.schema import Scenario, dump_scenario, scenario_from_dict, scenario_hash
 from ..sim.budget import TIME_LIMIT
 from . import storage as st
-from .summary import summarize
+from .summary import Record, summarize
 
 __all__ = ["run_campaign", "compute_chunk", "summarize", "DEFAULT_CHUNK", "DEFAULT_RECORD_STEP"]
 
@@ -92,11 +93,7 @@ def chunk_arrays(res, metric_names) -> dict[str, np.ndarray]:
     for j, name in enumerate(metric_names):
         if name in flat:
             met[j] = flat[name]
-    tim = np.empty((R, N))
-    sw = np.empty(R, np.int64)
-    for q in range(R):
-        tim[q] = res.paths[q].occupation(N)
-        sw[q] = res.paths[q].n_switches
+    tim, sw = _occupations(res.paths, N)
     ex, eg = norms["state_error_norm"], norms["fault_error_norm"]
     e2 = ex**2 + eg**2
     ise = np.trapezoid(e2, res.t, axis=1) if res.t.size > 1 else np.zeros(R)
@@ -104,7 +101,8 @@ def chunk_arrays(res, metric_names) -> dict[str, np.ndarray]:
     out.update({
         "ise_e": ise, "diverged": res.diverged.astype(bool), "switches": sw,
         "time_in_mode": tim, "state_error_norm": ex, "fault_error_norm": eg,
-        "attitude": np.ascontiguousarray(res.x[:, :, :k]),
+        # a view: the store's writer copies each time block into file order once
+        "attitude": res.x[:, :, :k],
         "mode_t": res.mode.astype(np.int8),
         # what the computer was told ([mode_information]), the rotor vehicle's record and a
         # linear kind's flight run alike (SimResult.plant); the true mode where it is known
@@ -112,6 +110,26 @@ def chunk_arrays(res, metric_names) -> dict[str, np.ndarray]:
                        ).astype(np.int8),
     })
     return out
+
+
+def _occupations(paths, n_modes: int) -> tuple[np.ndarray, np.ndarray]:
+    """(runs, modes) time in each mode and the switch counts of ``paths``: ModePath's
+    occupation of every run in one bincount (each bin's durations added in the path's
+    order from 0.0, as the run's own bincount adds them: the same bits; 2.8 ms -> 0.3 ms
+    for 256 runs, measured)."""
+    R = len(paths)
+    lens = np.fromiter((len(p.times) for p in paths), np.int64, R)
+    if R == 0:
+        return np.empty((0, n_modes)), lens
+    times = np.concatenate([np.asarray(p.times, float) for p in paths])
+    modes = np.concatenate([np.asarray(p.modes, np.int64) for p in paths])
+    last = np.cumsum(lens) - 1
+    ends = np.empty_like(times)
+    ends[:-1] = times[1:]
+    ends[last] = [float(p.horizon) for p in paths]
+    bins = np.repeat(np.arange(R, dtype=np.int64) * n_modes, lens) + modes
+    tim = np.bincount(bins, weights=ends - times, minlength=R * n_modes)
+    return tim.reshape(R, n_modes), lens - 1
 
 
 def compute_chunk(toml_text, base_dir, h, seed, lo, hi, record_every, metric_names, spec, c):
@@ -397,8 +415,13 @@ def _run(out, exists, led, sc, pb, text, h, seed, runs, chunk, record_step, ex, 
     done = total - sum(lay.bounds(c)[1] - lay.bounds(c)[0] for c in missing)
     if progress:
         progress(done, total)
+    # a new campaign's summary reduces the chunks as they come instead of reading the
+    # record back (summary.Record)
+    record = None
+    if not exists and Record.fits(lay):
+        record = Record(lay, told=not pb.idealised and lay.believed)
     if missing:
-        grp = st.open_store(out)
+        grp = st.ChunkFiles(out, lay)  # chunk files as zarr writes them, without zarr
         tasks = [(text, sc.base_dir, h, seed, *lay.bounds(c), rec_every, lay.metric_names,
                   spec, c) for c in missing]
         for c, data in ex.imap_unordered(compute_chunk, tasks, key=lambda a: a[-1]):
@@ -407,12 +430,15 @@ def _run(out, exists, led, sc, pb, text, h, seed, runs, chunk, record_step, ex, 
                 led.commit(c, st.chunk_files(out, lay, c))
             except OSError as exc:
                 raise _storage_error(out, led, exc) from None
+            if record is not None:
+                record.add(c, data)
+            del data
             lo, hi = lay.bounds(c)
             done += hi - lo
             if progress:
                 progress(done, total)
     try:
-        return summarize(out, problem=pb)
+        return summarize(out, problem=pb, record=record)
     except OSError as exc:
         raise _storage_error(out, led, exc) from None
 

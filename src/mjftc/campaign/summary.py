@@ -1,4 +1,5 @@
-"""``summary.json`` of a campaign: the committed store reduced in run order.
+"""``summary.json`` of a campaign: the committed store reduced in run order (a new
+campaign's chunks reduced as they come, :class:`Record`: the same numbers).
 
 Only committed chunks count (a killed chunk may have left stale regions). Everything over
 time is computed in one pass over the record, one time chunk of the store (all runs) in
@@ -9,9 +10,11 @@ independent of the chunk size, worker count and executor. The statistics are tho
 
 from __future__ import annotations
 
+import contextvars
 import json
 import math
 from concurrent.futures import ThreadPoolExecutor
+from contextlib import contextmanager
 from pathlib import Path
 
 import numpy as np
@@ -30,35 +33,51 @@ from ..io import atomic_write_text
 from ..scenario.schema import scenario_from_dict
 from . import storage as st
 
-__all__ = ["summarize", "compute_summary", "summary_of"]
+__all__ = ["summarize", "compute_summary", "summary_of", "Record", "beside_bands"]
+
+_BESIDE_BANDS: contextvars.ContextVar = contextvars.ContextVar("mjftc_beside_bands",
+                                                               default=None)
 
 
-def summarize(out: Path, problem=None) -> dict:
-    """Reduce the committed store in run order; write ``out/summary.json``."""
-    summary = compute_summary(out, problem)
+@contextmanager
+def beside_bands(fn):
+    """Within the block, a new campaign's summary (:class:`Record`) calls ``fn(summary)``,
+    every key filled but "bands", while its percentile bands are computed on two threads:
+    what needs no band (figures) is done then, beside them."""
+    token = _BESIDE_BANDS.set(fn)
+    try:
+        yield
+    finally:
+        _BESIDE_BANDS.reset(token)
+
+
+def summarize(out: Path, problem=None, record: Record | None = None) -> dict:
+    """Reduce the committed store in run order; write ``out/summary.json``. ``record``:
+    the campaign's chunks as this process computed them (:class:`Record`), reduced instead
+    of reading the record back when it holds every committed chunk."""
+    summary = compute_summary(out, problem, record)
     text = json.dumps(_jsonable(summary), indent=1) + "\n"
     atomic_write_text(Path(out) / "summary.json", text, durable=False)  # derived from the store
     return summary
 
 
-def compute_summary(out: Path, problem=None) -> dict:
+def compute_summary(out: Path, problem=None, record: Record | None = None) -> dict:
     """The summary of the committed chunks of the campaign in ``out``, written nowhere
     (``mjftc report`` of an unfinished campaign reads it)."""
-    import zarr
-
     out = Path(out)
     led = st.open_ledger(out)
-    grp = zarr.open_group(str(out / st.STORE_NAME), mode="r", zarr_format=3)
+    # the record read chunk file by chunk file (2-3x less CPU than through zarr, measured)
+    grp = st.ChunkFiles(out, led.layout, mode="r")
     attrs = dict(grp.attrs)
     if problem is None:
         from ..scenario.assemble import build_problem
 
         problem = build_problem(scenario_from_dict(tomllib.loads(attrs["scenario_toml"]),
                                                    "campaign scenario"))
-    return summary_of(grp, attrs, led, problem)
+    return summary_of(grp, attrs, led, problem, record)
 
 
-def summary_of(grp, attrs: dict, led: st.Ledger, pb) -> dict:
+def summary_of(grp, attrs: dict, led: st.Ledger, pb, record: Record | None = None) -> dict:
     """The summary of the committed chunks of ``led`` in the arrays of ``grp`` (a zarr group
     of a campaign store, or anything indexed the same way: a sweep's point,
     :mod:`.sweep_store`), with the store's attributes ``attrs`` and the problem ``pb``."""
@@ -67,9 +86,25 @@ def summary_of(grp, attrs: dict, led: st.Ledger, pb) -> dict:
     n = int(sel.sum())
     T = lay.n_time
     t = np.arange(T) * lay.record_step
+    use = record is not None and n > 0 and record.covers(led)
+    if use:  # the bands on two threads while this thread computes the rest
+        return _with_bands_started(record, grp, attrs, led, pb, sel, n, t)
+    return _assemble(grp, attrs, led, pb, sel, n, t, _time_pass(grp, lay, sel, n))
+
+
+def _with_bands_started(record, grp, attrs, led, pb, sel, n, t) -> dict:
+    with ThreadPoolExecutor(2) as pool:
+        tp = record.time_pass(pool)
+        return _assemble(grp, attrs, led, pb, sel, n, t, tp, record)
+
+
+def _assemble(grp, attrs: dict, led: st.Ledger, pb, sel: np.ndarray, n: int, t: np.ndarray,
+              tp: dict, record: Record | None = None) -> dict:
+    """The summary from the time pass ``tp`` (its "bands" a callable returning them when
+    they are being computed elsewhere: called last, the keys kept in their order)."""
+    lay = led.layout
     summary = _header(attrs, led, n)
     summary.update(_run_statistics(grp, sel, n, lay.metric_names))
-    tp = _time_pass(grp, lay, sel, n)
     with np.errstate(invalid="ignore", divide="ignore"):
         mean = tp["s1"] / tp["cnt"]
         var = (tp["s2"] - tp["cnt"] * mean**2) / (tp["cnt"] - 1)
@@ -82,16 +117,26 @@ def summary_of(grp, attrs: dict, led: st.Ledger, pb) -> dict:
         "n": tp["cnt"].astype(int).tolist(),
         "definition": "pointwise mean of ||e(t)||^2 over runs, normal-approximation 95 % CI",
     }
-    summary["bands"] = {"percentiles": [5, 50, 95], "units": {"attitude": "rad"},
-                        **{k_: v.tolist() for k_, v in tp["bands"].items()}}
+    summary["bands"] = None  # filled last (its place in the key order kept)
     summary["occupancy"] = _occupancy(pb, grp, sel, n, lay.n_modes, t, occ_frac)
     summary["exact_second_moment"] = _exact_moment(pb, t, mean, half)
     if not pb.idealised and lay.believed and n:
-        summary["flight_computer"] = _told(pb, grp, sel, n, lay)
+        counts = (record.wrong, record.valid) if record is not None else None
+        summary["flight_computer"] = _told(pb, grp, sel, n, lay, counts)
+    if callable(tp["bands"]):  # being computed on other threads
+        beside = _BESIDE_BANDS.get()
+        if beside is not None:
+            beside(summary)
+        bands = tp["bands"]()
+    else:
+        bands = tp["bands"]
+    summary["bands"] = {"percentiles": [5, 50, 95], "units": {"attitude": "rad"},
+                        **{k_: v.tolist() for k_, v in bands.items()}}
     return summary
 
 
-def _told(pb, grp, sel: np.ndarray, n: int, lay: st.CampaignLayout) -> dict:
+def _told(pb, grp, sel: np.ndarray, n: int, lay: st.CampaignLayout,
+          counts: tuple[np.ndarray, np.ndarray] | None = None) -> dict:
     """What the computer was told ([sensors], [mode_information]) and how often its mode was
     wrong: per run, the fraction of the record samples (before any divergence) at which
     believed_t differs from mode_t; mean, 95 % CI (normal approximation) and max over runs."""
@@ -99,7 +144,9 @@ def _told(pb, grp, sel: np.ndarray, n: int, lay: st.CampaignLayout) -> dict:
     idx = np.flatnonzero(sel)
     wrong = np.zeros(n)
     valid = np.zeros(n)
-    for t0 in range(0, lay.n_time, lay.time_chunk):
+    if counts is not None:  # a Record's, of all runs (integer counts: the same numbers)
+        wrong, valid = counts
+    for t0 in range(0, lay.n_time, lay.time_chunk) if counts is None else ():
         t1 = min(lay.n_time, t0 + lay.time_chunk)
         md = np.asarray(grp["mode_t"][:, t0:t1])
         bl = np.asarray(grp["believed_t"][:, t0:t1])
@@ -165,6 +212,98 @@ def _run_statistics(grp, sel: np.ndarray, n: int, metric_names) -> dict:
     return out
 
 
+class Record:
+    """What :func:`_time_pass` takes from the record, gathered from the chunks as the
+    campaign computes them (in the process that writes the store), so that its summary
+    does not read the record back: the sums of ||e||^2 and its square in run order (the
+    chunks are added in run order whatever order they finish in: out-of-order ones wait),
+    the mode counts, and the series of the percentile bands (||e|| and each attitude
+    axis, one (times, runs) array each, filled chunk by chunk). The same numbers as the
+    store's pass, bit for bit (the same element-wise operations, the same sequential sums
+    over the runs; tested).
+
+    Held only when the series fit in storage.BLOCK_MEMORY (:meth:`fits`: the summary's
+    budget for the record in memory; 10^4 runs of the paper hold 305 MiB), and used only
+    when it holds every committed chunk (not after ``--resume``)."""
+
+    def __init__(self, lay: st.CampaignLayout, told: bool = False):
+        T, M = lay.n_time, lay.n_modes
+        self.lay = lay
+        self.s1, self.s2, self.cnt, self.nocc = (np.zeros(T) for _ in range(4))
+        self.occ_t = np.zeros((T, M))
+        self.told = told
+        self.wrong = np.zeros(lay.n_runs)
+        self.valid = np.zeros(lay.n_runs)
+        self.chunks: set[int] = set()
+        self._next = 0  # the next chunk in run order whose ||e||^2 joins the sums
+        self._waiting: dict[int, np.ndarray] = {}
+        # the series of the bands, (times, runs) each (pages taken as the chunks fill them)
+        self._series = [np.empty((T, lay.n_runs)) for _ in range(len(lay.axes) + 1)]
+
+    @staticmethod
+    def fits(lay: st.CampaignLayout) -> bool:
+        return lay.n_runs * lay.n_time * (len(lay.axes) + 1) * 8 <= st.BLOCK_MEMORY
+
+    def covers(self, led: st.Ledger) -> bool:
+        return self.chunks == set(led.completed) and self._next == self.lay.n_chunks
+
+    def add(self, c: int, data: dict) -> None:
+        """Chunk ``c``'s arrays (:func:`mjftc.campaign.runner.chunk_arrays`)."""
+        lo, hi = self.lay.bounds(c)
+        ex, eg = data["state_error_norm"], data["fault_error_norm"]
+        e2 = ex * ex + eg * eg
+        ok = np.isfinite(e2)
+        self.cnt += ok.sum(axis=0)
+        self._waiting[c] = np.where(ok, e2, 0.0)
+        del ok
+        with np.errstate(invalid="ignore"):
+            en = np.sqrt(e2)
+        att = data["attitude"]
+        self._series[0][:, lo:hi] = en.T
+        for j in range(att.shape[2]):
+            self._series[j + 1][:, lo:hi] = att[:, :, j].T
+        del en
+        md = data["mode_t"]
+        for i in range(self.lay.n_modes):
+            self.occ_t[:, i] += (md == i).sum(axis=0)
+        okm = md >= 0
+        self.nocc += okm.sum(axis=0)
+        if self.told:
+            self.wrong[lo:hi] = ((data["believed_t"] != md) & okm).sum(axis=1)
+            self.valid[lo:hi] = okm.sum(axis=1)
+        self.chunks.add(int(c))
+        while self._next in self._waiting:
+            ez = self._waiting.pop(self._next)
+            # the sums so far as the first row: numpy reduces axis 0 of a C-ordered block
+            # row after row, so the runs are added one after another as in _time_pass
+            buf = np.empty((ez.shape[0] + 1, ez.shape[1]))
+            buf[0] = self.s1
+            buf[1:] = ez
+            self.s1 = np.add.reduce(buf, axis=0)
+            buf[0] = self.s2
+            np.multiply(ez, ez, out=buf[1:])
+            self.s2 = np.add.reduce(buf, axis=0)
+            self._next += 1
+
+    def time_pass(self, pool) -> dict:
+        """What :func:`_time_pass` returns, for all the runs, but its "bands": a callable
+        that waits for them, computed meanwhile on ``pool`` (two threads: numpy's
+        partition releases the GIL, so the rest of the summary, the exact moment's 0.3 s
+        above all, runs beside them); the series are released."""
+        names = ["error_norm"] + [f"attitude.{a}" for a in self.lay.axes]
+        # partitioned in place: the same order statistics as _time_pass's (the same bits)
+        futs = [pool.submit(_percentile_bands, a, True, 1) for a in self._series]
+        self._series = []
+
+        def bands() -> dict:
+            got = dict(zip(names, (f.result() for f in futs), strict=True))
+            # in _time_pass's order (the order of the keys of summary.json)
+            return {k: got[k] for k in [*names[1:], names[0]]}
+
+        return {"s1": self.s1, "s2": self.s2, "cnt": self.cnt, "occ_t": self.occ_t,
+                "nocc": self.nocc, "bands": bands}
+
+
 def _time_pass(grp, lay: st.CampaignLayout, sel: np.ndarray, n: int) -> dict:
     """Sums of ||e||^2 and its square, mode counts and percentile bands over time.
 
@@ -217,8 +356,12 @@ def _time_pass(grp, lay: st.CampaignLayout, sel: np.ndarray, n: int) -> dict:
         names = ["error_norm"] + [f"attitude.{a}" for a in lay.axes]
         series = [en] + [att[:, :, j] for j in range(len(lay.axes))]
         with ThreadPoolExecutor(2) as pool:
-            # the series are this block's own arrays: partitioned in place
-            bands_of = lambda a: _percentile_bands(a, overwrite=True)  # noqa: E731
+            # each series copied to (times, runs), whose rows numpy partitions in place
+            # without its strided buffering: the same order statistics (the same bits),
+            # 15 % less CPU with the copy (0.197 -> 0.169 s for 10^4 runs x 599 times,
+            # measured)
+            bands_of = lambda a: _percentile_bands(  # noqa: E731
+                np.ascontiguousarray(a.T), overwrite=True, axis=1)
             for name, b in zip(names, pool.map(bands_of, series), strict=True):
                 bands[name][t0:t1] = b
         del att, en, series
