@@ -33,6 +33,7 @@ store whose metadata or coordinates changed is refused. Readers should take only
 
 from __future__ import annotations
 
+import itertools
 import json
 import math
 import os
@@ -448,8 +449,6 @@ def write_chunk(group, lay: CampaignLayout, c: int, data: dict) -> None:
             raise ValueError(f"chunk {c}: {name} has {arr.shape[0]} runs, expected {hi - lo}")
         if isinstance(a, _Direct) and a.chunks[0] == lay.chunk:
             # one file per chunk of the other dimensions (the time blocks)
-            import itertools
-
             rest = [range(0, n, k) for n, k in zip(a.shape[1:], a.chunks[1:], strict=True)]
             for starts in itertools.product(*rest):
                 sl = tuple(slice(s, s + k) for s, k in zip(starts, a.chunks[1:], strict=True))
@@ -523,8 +522,6 @@ class _Direct:
         out = np.empty(tuple(b - a for a, b in region), self.dtype)
         ranges = [range(a // c, (b + c - 1) // c) for (a, b), c in zip(region, self.chunks,
                                                                      strict=True)]
-        import itertools
-
         for index in itertools.product(*ranges):
             blk = self.read_block(index)
             src, dst = [], []

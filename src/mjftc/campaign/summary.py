@@ -146,7 +146,8 @@ def _told(pb, grp, sel: np.ndarray, n: int, lay: st.CampaignLayout,
     valid = np.zeros(n)
     if counts is not None:  # a Record's, of all runs (integer counts: the same numbers)
         wrong, valid = counts
-    for t0 in range(0, lay.n_time, lay.time_chunk) if counts is None else ():
+    blocks = range(0, lay.n_time, lay.time_chunk) if counts is None else range(0)
+    for t0 in blocks:
         t1 = min(lay.n_time, t0 + lay.time_chunk)
         md = np.asarray(grp["mode_t"][:, t0:t1])
         bl = np.asarray(grp["believed_t"][:, t0:t1])

@@ -4,11 +4,12 @@ A plant kind is a subclass of :class:`Plant` registered in :data:`PLANTS`: its `
 (the scenario's ``[plant]`` section when ``kind`` names it) and :meth:`Plant.system`, which
 turns them and the mode generator into a :class:`~mjftc.model.system.MarkovJumpSystem`
 (matrices per mode, names and units of states, inputs and fault channels), a numpy
-``rhs(system, mode, x, v, g)`` and ``emit_step(e, ctx)``, the kernel code of one control
-interval. The packaged kinds are linear per mode, x' = A_i x + B_i (u + f) + F_i g
-(:class:`~mjftc.model.plants.linear.LinearPlant`). The kernel's generic branch (blocks in
-which a lane switches mode inside the interval, or per-run signals) is still written for
-that linear form in the template.
+``rhs(system, mode, x, v, g)`` and the kernel code of one control interval: ``emit_step(e,
+ctx)`` on the regular grid, and ``emit_bu`` and ``emit_segment`` for the kernel's generic
+branch (blocks in which a lane switches mode inside the interval, or per-run signals). The
+packaged kinds are linear per mode, x' = A_i x + B_i (u + f) + F_i g
+(:class:`~mjftc.model.plants.linear.LinearPlant`); the generic branch's forcing at a lane's
+stage times is still written for that linear form in the template.
 """
 
 from __future__ import annotations

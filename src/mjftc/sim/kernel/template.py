@@ -102,9 +102,7 @@ def _block(
     W2 = W.reshape((NROWS, L))
     x = W2[O_X:O_X + n]
     xh = W2[O_XH:O_XH + n]
-    gh = W2[O_GH:O_GH + r]
     etah = W2[O_ETAH:O_ETAH + r]
-    u = W2[O_U:O_U + m]
     fk = W2[O_FK:O_FK + m]
     gk = W2[O_GK:O_GK + r]
     nxt = W2[O_NXT]  # time of the lane's next switch (inf: none)
