@@ -364,10 +364,16 @@ def run_campaign(
         # scheduler leaves no directory behind
         ex = make_executor(workers, scheduler)
     # the cyclic garbage collector need not walk the tens of thousands of long-lived objects
-    # of the imported libraries at every collection (2-3 % of a campaign's CPU, perf)
+    # of the imported libraries at every collection (2-3 % of a campaign's CPU, perf), nor
+    # run at all: the chunks make next to no cyclic garbage (a few objects of the ledger's
+    # JSON per chunk; the rest is matplotlib's and pyparsing's, imported once), and it still
+    # took 0.3 CPU-s of a 10^4-run campaign, mostly walking what the kernel's loading and
+    # matplotlib's import made (measured with gc.callbacks)
     import gc
 
-    gc.freeze()
+    collecting = gc.isenabled()
+    gc.freeze()  # for any explicit collection (a library's gc.collect())
+    gc.disable()
     try:
         spec = _specialized(pb, scheduler) if ex is not None else False
         summary = _run(out, exists, led, sc, pb, text, h, seed, runs, chunk,
@@ -378,6 +384,8 @@ def run_campaign(
         raise
     finally:
         gc.unfreeze()  # a long-lived session (notebook) gets its collector back whole
+        if collecting:
+            gc.enable()
     if ex is not None:
         ex.close()
         if not spec:
