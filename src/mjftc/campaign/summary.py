@@ -13,6 +13,7 @@ from __future__ import annotations
 import contextvars
 import json
 import math
+import threading
 from concurrent.futures import ThreadPoolExecutor
 from contextlib import contextmanager
 from pathlib import Path
@@ -238,8 +239,9 @@ class Record:
         self.chunks: set[int] = set()
         self._next = 0  # the next chunk in run order whose ||e||^2 joins the sums
         self._waiting: dict[int, np.ndarray] = {}
-        # the series of the bands, (times, runs) each (pages taken as the chunks fill them)
+        # the series of the bands, (times, runs) each
         self._series = [np.empty((T, lay.n_runs)) for _ in range(len(lay.axes) + 1)]
+        self._touch = _first_touch(self._series)
 
     @staticmethod
     def fits(lay: st.CampaignLayout) -> bool:
@@ -250,6 +252,9 @@ class Record:
 
     def add(self, c: int, data: dict) -> None:
         """Chunk ``c``'s arrays (:func:`mjftc.campaign.runner.chunk_arrays`)."""
+        if self._touch is not None:
+            self._touch.join()
+            self._touch = None
         lo, hi = self.lay.bounds(c)
         ex, eg = data["state_error_norm"], data["fault_error_norm"]
         e2 = ex * ex + eg * eg
@@ -303,6 +308,23 @@ class Record:
 
         return {"s1": self.s1, "s2": self.s2, "cnt": self.cnt, "occ_t": self.occ_t,
                 "nocc": self.nocc, "bands": bands}
+
+
+def _first_touch(arrays: list[np.ndarray]) -> threading.Thread:
+    """A thread writing every page of ``arrays`` once (their values are overwritten later).
+
+    Memory a process touches for the first time costs about 3-4 ms per MB on this kind of VM
+    (the host backs the page then; docs/PERFORMANCE.md), 1.1 CPU-s for the 320 MB of a
+    10^4-run record, which the first chunk's :meth:`Record.add` paid on the main thread
+    while both chunk threads ran. Started when the campaign begins, it pays them while the
+    chunk threads load the kernel (Python, one core busy): numpy's fill releases the GIL."""
+    def touch():
+        for a in arrays:
+            a.fill(0.0)
+
+    th = threading.Thread(target=touch, name="mjftc-record", daemon=True)
+    th.start()
+    return th
 
 
 def _time_pass(grp, lay: st.CampaignLayout, sel: np.ndarray, n: int) -> dict:

@@ -30,12 +30,15 @@ def run_campaign_with_figures(scenario, out: Path, *,
     :func:`write_figures`; matplotlib is imported while the chunks run, and the two
     figures that need no percentile band are drawn while the summary computes the bands
     (:func:`mjftc.campaign.summary.beside_bands`), written after summary.json."""
-    started = []
+    calls = []
 
     def cb(done, total):
-        # first call: arguments, store and executor are ready, the chunks are about to run
-        if not started:
-            started.append(True)
+        # the first call: arguments, store and executor are ready, no chunk has run; the
+        # second: a chunk is committed, the kernel runs on the chunk threads. matplotlib is
+        # imported then, not beside the chunk threads' loading of the kernel: Python both,
+        # they would take turns while the second core waits
+        calls.append(done)
+        if len(calls) == 2:
             threading.Thread(target=_preload_plotting, name="mjftc-preload",
                              daemon=True).start()
         if progress is not None:
