@@ -421,13 +421,14 @@ def _run(out, exists, led, sc, pb, text, h, seed, runs, chunk, record_step, ex, 
     missing = led.missing
     total = lay.n_runs
     done = total - sum(lay.bounds(c)[1] - lay.bounds(c)[0] for c in missing)
-    if progress:
-        progress(done, total)
     # a new campaign's summary reduces the chunks as they come instead of reading the
-    # record back (summary.Record)
+    # record back (summary.Record); made before the first progress call, whose caller may
+    # take a while (the CLI's compile notice), so that its memory is touched meanwhile
     record = None
     if not exists and Record.fits(lay):
         record = Record(lay, told=not pb.idealised and lay.believed)
+    if progress:
+        progress(done, total)
     if missing:
         grp = st.ChunkFiles(out, lay)  # chunk files as zarr writes them, without zarr
         tasks = [(text, sc.base_dir, h, seed, *lay.bounds(c), rec_every, lay.metric_names,

@@ -104,10 +104,21 @@ def compile_notice(problem, runs: int | None = None):
                if background_enabled() else "(MJFTC_BACKGROUND_COMPILE=0: no compile)")
         typer.echo("note: this system's kernel is not compiled yet: the numpy reference loop "
                    f"runs it (agrees with the kernel to 1e-9) {bgc}", err=True)
-    elif not kernel_cached(problem):
+    elif not (runs is None and _specialized_compiled(problem)) and not kernel_cached(problem):
         typer.echo("note: compiling the simulation kernel for this system's structure (once, "
                    "two to three minutes on 2 cores; cached afterwards)", err=True)
     return engine
+
+
+def _specialized_compiled(problem) -> bool:
+    """Whether a campaign of ``problem`` runs on its specialised kernel, compiled
+    (:func:`mjftc.campaign.runner._specialized`): nothing compiles then, and the general
+    kernel need not be asked (importing its module for that took 0.1 s of the campaign's
+    start, on its critical path, measured)."""
+    from ..sim.engine import specialize_mode, structure
+    from ..sim.kernel.codegen import is_compiled
+
+    return specialize_mode() != "never" and is_compiled(structure(problem, specialize=True)[0])
 
 
 def check_out(out: Path, force: bool | None = None):
