@@ -395,6 +395,7 @@ def run_campaign(
 
 def _run(out, exists, led, sc, pb, text, h, seed, runs, chunk, record_step, ex, progress,
          spec=False):
+    record = None
     if exists:
         lay = led.layout
     else:
@@ -404,6 +405,11 @@ def _run(out, exists, led, sc, pb, text, h, seed, runs, chunk, record_step, ex, 
             n_runs=int(runs), chunk=int(chunk), n_time=pb.nsteps // rec_every + 1,
             record_step=rec_every * pb.Ts, axes=tuple(pb.system.state_names[:k]),
             n_modes=pb.system.n_modes, metric_names=_metric_names(pb))
+        # a new campaign's summary reduces the chunks as they come instead of reading the
+        # record back (summary.Record); made first, so that its memory is touched while
+        # the store is made and the chunk threads load the kernel (Python, on one core)
+        if Record.fits(lay):
+            record = Record(lay, told=not pb.idealised and lay.believed)
         attrs = {
             "title": f"mjftc Monte Carlo campaign of scenario {sc.name!r}",
             "scenario_name": sc.name, "scenario_hash": h, "seed": seed,
@@ -421,12 +427,6 @@ def _run(out, exists, led, sc, pb, text, h, seed, runs, chunk, record_step, ex, 
     missing = led.missing
     total = lay.n_runs
     done = total - sum(lay.bounds(c)[1] - lay.bounds(c)[0] for c in missing)
-    # a new campaign's summary reduces the chunks as they come instead of reading the
-    # record back (summary.Record); made before the first progress call, whose caller may
-    # take a while (the CLI's compile notice), so that its memory is touched meanwhile
-    record = None
-    if not exists and Record.fits(lay):
-        record = Record(lay, told=not pb.idealised and lay.believed)
     if progress:
         progress(done, total)
     if missing:
