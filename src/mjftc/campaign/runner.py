@@ -364,10 +364,16 @@ def run_campaign(
         # scheduler leaves no directory behind
         ex = make_executor(workers, scheduler)
     # the cyclic garbage collector need not walk the tens of thousands of long-lived objects
-    # of the imported libraries at every collection (2-3 % of a campaign's CPU, perf)
+    # of the imported libraries at every collection (2-3 % of a campaign's CPU, perf), nor
+    # run at all: the chunks make next to no cyclic garbage (a few objects of the ledger's
+    # JSON per chunk; the rest is matplotlib's and pyparsing's, imported once), and it still
+    # took 0.3 CPU-s of a 10^4-run campaign, mostly walking what the kernel's loading and
+    # matplotlib's import made (measured with gc.callbacks)
     import gc
 
-    gc.freeze()
+    collecting = gc.isenabled()
+    gc.freeze()  # for any explicit collection (a library's gc.collect())
+    gc.disable()
     try:
         spec = _specialized(pb, scheduler) if ex is not None else False
         summary = _run(out, exists, led, sc, pb, text, h, seed, runs, chunk,
@@ -378,6 +384,8 @@ def run_campaign(
         raise
     finally:
         gc.unfreeze()  # a long-lived session (notebook) gets its collector back whole
+        if collecting:
+            gc.enable()
     if ex is not None:
         ex.close()
         if not spec:
@@ -387,6 +395,7 @@ def run_campaign(
 
 def _run(out, exists, led, sc, pb, text, h, seed, runs, chunk, record_step, ex, progress,
          spec=False):
+    record = None
     if exists:
         lay = led.layout
     else:
@@ -396,6 +405,11 @@ def _run(out, exists, led, sc, pb, text, h, seed, runs, chunk, record_step, ex, 
             n_runs=int(runs), chunk=int(chunk), n_time=pb.nsteps // rec_every + 1,
             record_step=rec_every * pb.Ts, axes=tuple(pb.system.state_names[:k]),
             n_modes=pb.system.n_modes, metric_names=_metric_names(pb))
+        # a new campaign's summary reduces the chunks as they come instead of reading the
+        # record back (summary.Record); made first, so that its memory is touched while
+        # the store is made and the chunk threads load the kernel (Python, on one core)
+        if Record.fits(lay):
+            record = Record(lay, told=not pb.idealised and lay.believed)
         attrs = {
             "title": f"mjftc Monte Carlo campaign of scenario {sc.name!r}",
             "scenario_name": sc.name, "scenario_hash": h, "seed": seed,
@@ -415,11 +429,6 @@ def _run(out, exists, led, sc, pb, text, h, seed, runs, chunk, record_step, ex, 
     done = total - sum(lay.bounds(c)[1] - lay.bounds(c)[0] for c in missing)
     if progress:
         progress(done, total)
-    # a new campaign's summary reduces the chunks as they come instead of reading the
-    # record back (summary.Record)
-    record = None
-    if not exists and Record.fits(lay):
-        record = Record(lay, told=not pb.idealised and lay.believed)
     if missing:
         grp = st.ChunkFiles(out, lay)  # chunk files as zarr writes them, without zarr
         tasks = [(text, sc.base_dir, h, seed, *lay.bounds(c), rec_every, lay.metric_names,
