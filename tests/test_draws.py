@@ -5,6 +5,7 @@ False-alarm rate: two KS tests at p > 1e-3 (1e-3 each) and three choice frequenc
 """
 
 import numpy as np
+import pytest
 import scipy.stats
 from conftest import matrices_scenario
 
@@ -31,3 +32,25 @@ def test_per_run_parameter_draws_follow_their_laws():
     assert np.all(np.abs(freq - 1 / 3) < 4 * np.sqrt((1 / 3) * (2 / 3) / 4000)), freq
     assert np.all(draws[:, 3] == 7.0)
     np.testing.assert_array_equal(pb.draw_run(9, 17)[2], draws[17])
+
+
+@pytest.mark.parametrize("initial", ["stationary", [0.3, 0.7], [0.0, 1.0]])
+def test_random_initial_mode_is_what_rng_choice_draws(initial):
+    """draw_run's initial mode is numpy's ``rng.choice(n, p=probs / probs.sum())`` draw for
+    the same generator, bit for bit (one uniform; the table built once per problem), for
+    3000 runs; and the stream after it is the same (the x0 draw that follows agrees)."""
+    from mjftc.model.markov import run_rng
+    from mjftc.scenario.assemble import build_problem
+
+    sc = matrices_scenario(randomize={"initial_mode": initial, "x0_spread": [0.1, 0, 0, 0]})
+    pb = build_problem(sc)
+    gen = pb.system.generator
+    probs = gen.stationary() if initial == "stationary" else np.asarray(initial, float)
+    seen = set()
+    for run in range(3000):
+        i0, x0, _, _ = pb.draw_run(4, run)
+        rng = run_rng(4, run)
+        assert i0 == int(rng.choice(gen.n_modes, p=probs / probs.sum())), run
+        assert x0[0] == pb.x0[0] + rng.uniform(-1.0, 1.0, size=pb.x0.shape)[0] * 0.1
+        seen.add(i0)
+    assert seen == {m for m in range(2) if probs[m] > 0}

@@ -127,3 +127,37 @@ def test_transient_law_from_one_mode_at_several_times():
         sd = np.sqrt(p * (1 - p) / R)
         assert np.all(np.abs(freq - p) < 4 * sd + 1e-12), (t, freq, p)
 
+
+
+def _plain_path(gen, rng, i0, horizon):
+    """The sampling written plainly with numpy (the loop before it was made faster)."""
+    q = -np.diag(gen.Pi)
+    cum = np.cumsum(gen.jump_chain(), axis=1)
+    times, modes, t, i = [0.0], [i0], 0.0, i0
+    while q[i] > 0:
+        t += rng.exponential(1.0 / q[i])
+        if t >= horizon:
+            break
+        i = min(int(np.searchsorted(cum[i], rng.random() * cum[i, -1], side="right")),
+                gen.n_modes - 1)
+        times.append(t)
+        modes.append(i)
+    return np.array(times), np.array(modes)
+
+
+@pytest.mark.parametrize("Pi", [
+    [[-3.0, 2.0, 1.0], [1.0, -2.0, 1.0], [2.0, 2.0, -4.0]],
+    [[-0.7, 0.2, 0.5, 0.0], [0.1, -0.1, 0.0, 0.0], [0.0, 0.0, 0.0, 0.0], [1.0, 1.0, 1.0, -3.0]],
+])
+def test_sample_path_draws_what_the_plain_numpy_loop_draws(Pi):
+    """The fast sampler (Python floats, bisect) gives the same bits as the plain numpy loop
+    for 2000 generators of a campaign, absorbing mode included, and leaves each generator
+    where the plain loop leaves it (the next draw agrees too)."""
+    gen = Generator(np.array(Pi))
+    for run in range(2000):
+        i0 = run % gen.n_modes
+        a, b = run_rng(9, run), run_rng(9, run)
+        p = gen.sample_path(a, i0, 7.5)
+        t, m = _plain_path(gen, b, i0, 7.5)
+        assert p.times.tobytes() == t.tobytes() and (p.modes == m).all(), run
+        assert a.random() == b.random()

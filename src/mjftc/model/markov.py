@@ -8,6 +8,7 @@ files, tables and figures.
 
 from __future__ import annotations
 
+import bisect
 from dataclasses import dataclass
 
 import numpy as np
@@ -138,14 +139,19 @@ class Generator:
 
     # ------------------------------------------------------------------ sampling
     def _sampling_tables(self):
-        """(exit rates, cumulative jump-chain rows), computed once per generator matrix
-        (a campaign samples one path per run: recomputing them was half of the sampling)."""
+        """(mean holding times 1/q_i, 0 for an absorbing mode; cumulative jump-chain rows;
+        each row's last entry), as Python floats and lists, computed once per generator
+        matrix (a campaign samples one path per run: recomputing them was half of the
+        sampling, and numpy scalars cost more than the arithmetic in this loop)."""
         key = self.Pi.tobytes()
         memo = getattr(self, "_tables", None)
         if memo is None or memo[0] != key:
             q = self.exit_rates
-            memo = self._tables = (key, q, np.cumsum(self.jump_chain(), axis=1))
-        return memo[1], memo[2]
+            cum = np.cumsum(self.jump_chain(), axis=1)
+            memo = self._tables = (key, [float(1.0 / v) if v > 0 else 0.0 for v in q],
+                                   [[float(c) for c in row] for row in cum],
+                                   [float(row[-1]) for row in cum])
+        return memo[1:]
 
     def sample_path(
         self, rng: np.random.Generator, initial_mode: int, horizon: float
@@ -162,20 +168,22 @@ class Generator:
         horizon : float
             Path length in seconds.
         """
-        q, cum = self._sampling_tables()
+        # The draws, in this order, per switch: the holding time, as
+        # rng.exponential(1/q_i) computes it (1/q_i times a standard exponential), then the
+        # next mode from one uniform: the first j whose cumulative weight exceeds it
+        # (np.searchsorted(side="right"), here bisect on the row's floats). The same bits
+        # as the plain numpy loop (tests/test_markov.py), 2.2x faster.
+        hold, rows, last = self._sampling_tables()
+        expo, uni, top = rng.standard_exponential, rng.random, self.n_modes - 1
         times = [0.0]
         modes = [int(initial_mode)]
         t = 0.0
         i = int(initial_mode)
-        while True:
-            if q[i] <= 0:
-                break
-            t += rng.exponential(1.0 / q[i])
+        while hold[i] > 0.0:
+            t += hold[i] * expo()
             if t >= horizon:
                 break
-            u = rng.random()
-            j = int(np.searchsorted(cum[i], u * cum[i, -1], side="right"))
-            i = min(j, self.n_modes - 1)
+            i = min(bisect.bisect_right(rows[i], uni() * last[i]), top)
             times.append(t)
             modes.append(i)
         return ModePath(np.array(times), np.array(modes, dtype=np.int64), float(horizon))

@@ -101,9 +101,10 @@ class Problem:
         if rz.initial_mode == "fixed":
             i0 = self.initial_mode
         else:
-            probs = gen.stationary() if rz.initial_mode == "stationary" else np.asarray(
-                rz.initial_mode, float)
-            i0 = int(rng.choice(gen.n_modes, p=probs / probs.sum()))
+            # what rng.choice(n_modes, p=probs / probs.sum()) draws (one uniform, the first
+            # mode whose normalised cumulative weight exceeds it: the same bits, tested),
+            # with the table made once per problem instead of per run
+            i0 = int(np.searchsorted(self._initial_cdf(), rng.random(), side="right"))
         x0 = self.x0.copy()
         if rz.x0_spread is not None:
             x0 = x0 + rng.uniform(-1.0, 1.0, size=x0.shape) * np.asarray(rz.x0_spread, float)
@@ -120,6 +121,20 @@ class Problem:
                 prm[j] = float(rng.choice(np.asarray(d.values, float)))
         path = gen.sample_path(rng, i0, self.horizon)
         return i0, x0, prm, path
+
+    def _initial_cdf(self) -> np.ndarray:
+        """The cumulative distribution of a randomised initial mode, normalised as
+        numpy's Generator.choice normalises its ``p`` (cumsum, divided by the last)."""
+        rz, gen = self.scenario.randomize, self.system.generator
+        key = (str(rz.initial_mode), gen.Pi.tobytes())
+        memo = getattr(self, "_cdf_memo", None)
+        if memo is None or memo[0] != key:
+            probs = gen.stationary() if rz.initial_mode == "stationary" else np.asarray(
+                rz.initial_mode, float)
+            cdf = (probs / probs.sum()).cumsum()
+            cdf /= cdf[-1]
+            memo = self._cdf_memo = (key, cdf)
+        return memo[1]
 
     @property
     def reference_only(self) -> str | None:
