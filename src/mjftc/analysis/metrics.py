@@ -124,25 +124,20 @@ def settling_times(t, y, ref, band) -> np.ndarray:
     return np.where(ok, np.asarray(t)[np.minimum(k, T - 1)], np.nan)
 
 
-def _norm(a) -> np.ndarray:
-    """Euclidean norm over the last axis of (runs, time, c), summing the components in
-    order; elementwise on (runs, time) slices, which is fast for the engine's layout (runs
-    innermost in memory), where np.linalg.norm's reduction over the last axis is not."""
-    s = a[..., 0] * a[..., 0]
-    for i in range(1, a.shape[-1]):
-        s += a[..., i] * a[..., i]
-    return np.sqrt(s)
+def _norm(a, b=None) -> np.ndarray:
+    """Euclidean norm over the last axis of (runs, time, c), of ``a - b`` when ``b`` is
+    given (component by component: no (runs, time, c) difference is formed), summing the
+    components in order; elementwise on (runs, time) slices, which is fast for the engine's
+    layout (runs innermost in memory), where np.linalg.norm's reduction over the last axis
+    is not."""
+    def comp(i):
+        return a[..., i] if b is None else a[..., i] - b[..., i]
 
-
-def _norm_of_difference(a, b) -> np.ndarray:
-    """:func:`_norm` of ``a - b`` without the (runs, time, c) difference: the same
-    operations on each component in the same order (the same bits)."""
-    d = a[..., 0] - b[..., 0]
+    d = comp(0)
     s = d * d
     for i in range(1, a.shape[-1]):
-        d = a[..., i] - b[..., i]
-        d *= d
-        s += d
+        d = comp(i)
+        s += d * d
     return np.sqrt(s)
 
 
@@ -180,7 +175,7 @@ def batch_metrics(res, keep: dict | None = None) -> dict:
     z1 = x[:, :, :k] - pb.xd
     zn = _norm(z1)
     late = t >= 0.3 * pb.horizon
-    ex = _norm_of_difference(x, xh)
+    ex = _norm(x, xh)
     eg = g - gh
     egn = _norm(eg)
     if keep is not None:

@@ -142,21 +142,8 @@ def _told(pb, grp, sel: np.ndarray, n: int, lay: st.CampaignLayout,
     wrong: per run, the fraction of the record samples (before any divergence) at which
     believed_t differs from mode_t; mean, 95 % CI (normal approximation) and max over runs."""
     sc = pb.scenario
-    idx = np.flatnonzero(sel)
-    wrong = np.zeros(n)
-    valid = np.zeros(n)
-    if counts is not None:  # a Record's, of all runs (integer counts: the same numbers)
-        wrong, valid = counts
-    blocks = range(0, lay.n_time, lay.time_chunk) if counts is None else range(0)
-    for t0 in blocks:
-        t1 = min(lay.n_time, t0 + lay.time_chunk)
-        md = np.asarray(grp["mode_t"][:, t0:t1])
-        bl = np.asarray(grp["believed_t"][:, t0:t1])
-        if n != lay.n_runs:
-            md, bl = md[idx], bl[idx]
-        ok = md >= 0
-        wrong += ((bl != md) & ok).sum(axis=1)
-        valid += ok.sum(axis=1)
+    # a Record's counts of all runs (integers: the same numbers), or read from the store
+    wrong, valid = counts if counts is not None else _told_counts(grp, sel, n, lay)
     frac = wrong / np.maximum(valid, 1)
     m = float(frac.mean())
     half = float(Z95 * frac.std(ddof=1) / np.sqrt(n)) if n > 1 else math.nan
@@ -167,6 +154,24 @@ def _told(pb, grp, sel: np.ndarray, n: int, lay: st.CampaignLayout,
                                     "max": float(frac.max()), "n": n},
             "definition": "per run, the fraction of record samples at which the mode the "
                           "computer believed (believed_t) is not the chain's (mode_t)"}
+
+
+def _told_counts(grp, sel: np.ndarray, n: int, lay: st.CampaignLayout):
+    """Per selected run, the record samples at which believed_t differs from mode_t, and
+    the valid samples (before any divergence), one time block of the store at a time."""
+    idx = np.flatnonzero(sel)
+    wrong = np.zeros(n)
+    valid = np.zeros(n)
+    for t0 in range(0, lay.n_time, lay.time_chunk):
+        t1 = min(lay.n_time, t0 + lay.time_chunk)
+        md = np.asarray(grp["mode_t"][:, t0:t1])
+        bl = np.asarray(grp["believed_t"][:, t0:t1])
+        if n != lay.n_runs:
+            md, bl = md[idx], bl[idx]
+        ok = md >= 0
+        wrong += ((bl != md) & ok).sum(axis=1)
+        valid += ok.sum(axis=1)
+    return wrong, valid
 
 
 def _committed(led: st.Ledger) -> np.ndarray:

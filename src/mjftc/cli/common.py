@@ -90,7 +90,7 @@ def compile_notice(problem, runs: int | None = None):
     kernel), and one line on stderr when that is not the compiled kernel at once: the
     kernel compiles first (once per structure and machine, see mjftc.sim.kernel.codegen),
     or the runs are served by the reference loop while it compiles in the background."""
-    from ..sim.engine import choose_engine, kernel_cached
+    from ..sim.engine import choose_engine
 
     engine = "kernel" if runs is None else choose_engine(problem, runs)
     why = problem.reference_only
@@ -104,21 +104,26 @@ def compile_notice(problem, runs: int | None = None):
                if background_enabled() else "(MJFTC_BACKGROUND_COMPILE=0: no compile)")
         typer.echo("note: this system's kernel is not compiled yet: the numpy reference loop "
                    f"runs it (agrees with the kernel to 1e-9) {bgc}", err=True)
-    elif not (runs is None and _specialized_compiled(problem)) and not kernel_cached(problem):
+    elif not _kernel_compiled(problem, campaign=runs is None):
         typer.echo("note: compiling the simulation kernel for this system's structure (once, "
                    "two to three minutes on 2 cores; cached afterwards)", err=True)
     return engine
 
 
-def _specialized_compiled(problem) -> bool:
-    """Whether a campaign of ``problem`` runs on its specialised kernel, compiled
-    (:func:`mjftc.campaign.runner._specialized`): nothing compiles then, and the general
-    kernel need not be asked (importing its module for that took 0.1 s of the campaign's
-    start, on its critical path, measured)."""
-    from ..sim.engine import specialize_mode, structure
+def _kernel_compiled(problem, campaign: bool) -> bool:
+    """Whether the kernel that will run ``problem`` is compiled: for a campaign the one
+    :func:`mjftc.campaign.runner._specialized` picks (asked first: when the specialised
+    kernel is compiled, the general kernel's module need not be imported to ask, 0.1 s of
+    the campaign's start on its critical path, measured), otherwise the general one."""
+    from ..sim.engine import kernel_cached, structure
     from ..sim.kernel.codegen import is_compiled
 
-    return specialize_mode() != "never" and is_compiled(structure(problem, specialize=True)[0])
+    if campaign:
+        from ..campaign.runner import _specialized
+
+        if _specialized(problem, None):
+            return is_compiled(structure(problem, specialize=True)[0])
+    return kernel_cached(problem)
 
 
 def check_out(out: Path, force: bool | None = None):
