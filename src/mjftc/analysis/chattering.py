@@ -44,13 +44,17 @@ def hf_share(t, u, cutoff: float = HF_CUTOFF) -> float:
     return float(E[f > cutoff].sum() / tot) if tot > 0 else np.nan
 
 
-def chattering_metrics(t, u) -> dict:
+def chattering_metrics(t, u, tv: np.ndarray | None = None) -> dict:
     """``{"iadu_per_s": (R,), "iadu_per_s_per_input": (R, m), "hf_share": (R,)}`` for u of
-    shape (runs, time, m) on the recorded grid t (module docstring)."""
+    shape (runs, time, m) on the recorded grid t (module docstring). ``tv``: the (R, m)
+    total variations per second when the caller has them
+    (:mod:`mjftc.analysis.metrics_kernel`), NaN where a run's finite record is shorter
+    than two samples."""
     t = np.asarray(t, float)
     u = np.asarray(u, float)
     R, T, m = u.shape
-    tv = np.full((R, m), np.nan)
+    given = tv is not None
+    tv = np.ascontiguousarray(tv, float) if given else np.full((R, m), np.nan)
     hf = np.full(R, np.nan)
     whole = np.isfinite(u).all(axis=(1, 2))
     if T >= 2 and whole.any():
@@ -58,9 +62,10 @@ def chattering_metrics(t, u) -> dict:
         # (run, input)'s sum over time taken sample after sample, as numpy's axis-0 sum of
         # one run's (T - 1, m) block takes it (not pairwise): the same bits (tested), 28 ->
         # 4 ms for a chunk of 256 runs (measured)
-        uw = u if whole.all() else u[whole]
-        tv[whole] = np.abs(np.diff(uw, axis=1)).sum(axis=1) / (t[T - 1] - t[0])
-        for q in np.flatnonzero(whole):
+        if not given:
+            uw = u if whole.all() else u[whole]
+            tv[whole] = np.abs(np.diff(uw, axis=1)).sum(axis=1) / (t[T - 1] - t[0])
+        for q in np.flatnonzero(whole) if _resolved(t, T) else ():
             hf[q] = hf_share(t, u[q])
     for q in np.flatnonzero(~whole):
         ok = np.isfinite(u[q]).all(axis=1)
@@ -68,6 +73,14 @@ def chattering_metrics(t, u) -> dict:
         if n < 2:
             continue
         uq, tq = u[q, :n], t[:n]
-        tv[q] = np.abs(np.diff(uq, axis=0)).sum(axis=0) / (tq[-1] - tq[0])
+        if not given:
+            tv[q] = np.abs(np.diff(uq, axis=0)).sum(axis=0) / (tq[-1] - tq[0])
         hf[q] = hf_share(tq, uq)
     return {"iadu_per_s": tv.sum(axis=1), "iadu_per_s_per_input": tv, "hf_share": hf}
+
+
+def _resolved(t, T: int, cutoff: float = HF_CUTOFF) -> bool:
+    """Whether :func:`hf_share` can be other than NaN on the whole grid t (T samples): at
+    least 4 samples and a rate above twice the cutoff (a campaign's 10 ms record is not:
+    then the per-run loop is skipped)."""
+    return T >= 4 and 1.0 / ((t[-1] - t[0]) / (T - 1)) > 2 * cutoff

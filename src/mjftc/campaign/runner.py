@@ -81,6 +81,7 @@ def _flat_batch(d: dict, names: tuple[str, ...], prefix: str = "") -> dict[str, 
 
 def chunk_arrays(res, metric_names) -> dict[str, np.ndarray]:
     """The stored arrays of the runs of one :class:`~mjftc.sim.result.SimResult`."""
+    from ..analysis import metrics_kernel
     from ..analysis.metrics import batch_metrics
 
     R = res.n_runs
@@ -88,7 +89,11 @@ def chunk_arrays(res, metric_names) -> dict[str, np.ndarray]:
     k = pb.second_order.k
     N = pb.system.n_modes
     norms: dict = {}
-    flat = _flat_batch(batch_metrics(res, keep=norms), pb.system.state_names)
+    # the kernel's record measured in one compiled pass (the same bits; 3.7x less CPU
+    # than numpy's expressions, docs/PERFORMANCE.md), any other by numpy
+    measure = (metrics_kernel.kernel_batch_metrics if metrics_kernel.applies(res)
+               else batch_metrics)
+    flat = _flat_batch(measure(res, keep=norms), pb.system.state_names)
     met = np.full((len(metric_names), R), np.nan)
     for j, name in enumerate(metric_names):
         if name in flat:
