@@ -37,15 +37,17 @@ from . import storage as st
 __all__ = ["summarize", "compute_summary", "summary_of", "Record", "beside_bands"]
 
 _BESIDE_BANDS: contextvars.ContextVar = contextvars.ContextVar("mjftc_beside_bands",
-                                                               default=None)
+                                                               default=(None, None))
 
 
 @contextmanager
-def beside_bands(fn):
+def beside_bands(fn, then=None):
     """Within the block, a new campaign's summary (:class:`Record`) calls ``fn(summary)``,
     every key filled but "bands", while its percentile bands are computed on two threads:
-    what needs no band (figures) is done then, beside them."""
-    token = _BESIDE_BANDS.set(fn)
+    what needs no band (figures) is done then, beside them. Every summary then calls
+    ``then(summary)``, if given, once the bands are in and before summary.json is written
+    (what needs them can start while it is written)."""
+    token = _BESIDE_BANDS.set((fn, then))
     try:
         yield
     finally:
@@ -124,8 +126,8 @@ def _assemble(grp, attrs: dict, led: st.Ledger, pb, sel: np.ndarray, n: int, t: 
     if not pb.idealised and lay.believed and n:
         counts = (record.wrong, record.valid) if record is not None else None
         summary["flight_computer"] = _told(pb, grp, sel, n, lay, counts)
+    beside, then = _BESIDE_BANDS.get()
     if callable(tp["bands"]):  # being computed on other threads
-        beside = _BESIDE_BANDS.get()
         if beside is not None:
             beside(summary)
         bands = tp["bands"]()
@@ -133,6 +135,8 @@ def _assemble(grp, attrs: dict, led: st.Ledger, pb, sel: np.ndarray, n: int, t: 
         bands = tp["bands"]
     summary["bands"] = {"percentiles": [5, 50, 95], "units": {"attitude": "rad"},
                         **{k_: v.tolist() for k_, v in bands.items()}}
+    if then is not None:
+        then(summary)
     return summary
 
 

@@ -97,12 +97,14 @@ def register(app: typer.Typer) -> None:
                     from ..api import prepare
 
                     compile_notice(prepare(scenario, seed=seed)[1])
+                if prog is not None:
+                    # started here, not before the campaign: its refresh thread would
+                    # keep the figure process from being forked (report/painter.py)
+                    prog.start()
             if bar is not None:
                 bar(done, total)
 
         try:
-            if prog is not None:
-                prog.start()
             with flag_terms(*_LIBRARY_PARAMS, errors=(UsageError, StorageError)):
                 s = run_campaign_with_figures(scenario, out, runs=runs, seed=seed, chunk=chunk,
                                               workers=workers, scheduler=scheduler,

@@ -27,10 +27,19 @@ def run_campaign_with_figures(scenario, out: Path, *,
                               progress: Callable[[int, int], None] | None = None,
                               **kw) -> dict:
     """:func:`~mjftc.campaign.runner.run_campaign` (same arguments), then
-    :func:`write_figures`; matplotlib is imported while the chunks run, and the two
-    figures that need no percentile band are drawn while the summary computes the bands
-    (:func:`mjftc.campaign.summary.beside_bands`), written after summary.json."""
+    :func:`write_figures`; matplotlib is imported while the chunks run, the two figures
+    that need no percentile band are drawn while the summary computes the bands
+    (:func:`mjftc.campaign.summary.beside_bands`), and the two that need them by a second
+    process (:mod:`.painter`) while this one finishes the others and summary.json; all
+    are written after summary.json. The figures are the same bytes whoever draws them."""
+    from . import painter as painting
+
     calls = []
+    # forked now, while this process has one thread (the chunk threads start later); it
+    # imports matplotlib while the chunks run
+    painter = painting.start()
+    if painter is not None:
+        painter.submit(_preload_plotting)
 
     def cb(done, total):
         # the first call: arguments, store and executor are ready, no chunk has run; the
@@ -45,6 +54,7 @@ def run_campaign_with_figures(scenario, out: Path, *,
             progress(done, total)
 
     early: dict[str, bytes] = {}
+    later: dict = {}
 
     def beside(summary):
         # the two figures that need no percentile band, drawn while the bands are computed
@@ -57,8 +67,33 @@ def run_campaign_with_figures(scenario, out: Path, *,
         except Exception:  # noqa: BLE001 - write_figures draws them again and reports it
             early.clear()
 
-    with beside_bands(beside):
-        summary = run_campaign(scenario, out, progress=cb, **kw)
+    def then(summary):
+        # the two band figures, by the painter while summary.json is written here (and
+        # the figures above drawn, when the bands came first)
+        if painter is None:
+            return
+        part = {k: summary[k] for k in ("e2_t", "bands", "exact_second_moment",
+                                        "runs_completed")}
+        plant = _campaign_system(Path(out))
+        try:
+            for name in _BAND_FIGURES:
+                later[name] = painter.submit(_draw_band_figure, name, part, plant)
+        except OSError:  # the painter is gone: they are drawn here
+            later.clear()
+
+    try:
+        with beside_bands(beside, then):
+            summary = run_campaign(scenario, out, progress=cb, **kw)
+        if later:
+            try:
+                painter.result(_PAINTER_TIMEOUT)  # the preload's
+                for name in later:
+                    early[name] = painter.result(_PAINTER_TIMEOUT)
+            except (RuntimeError, TimeoutError, EOFError, OSError):
+                pass  # what is missing is drawn here (and any error reported)
+    finally:
+        if painter is not None:
+            painter.close()
     try:
         _write_figures(out, summary, early)
     except OSError as exc:
@@ -69,6 +104,21 @@ def run_campaign_with_figures(scenario, out: Path, *,
                            "committed; free space and run it again with resume=True to draw "
                            "them") from None
     return summary
+
+
+#: the figures the painter draws (they need the bands), and how long their result is
+#: waited for before they are drawn here instead (s)
+_BAND_FIGURES = ("attitude_bands.png", "error_bands.png")
+_PAINTER_TIMEOUT = 60.0
+
+
+def _draw_band_figure(name: str, summary: dict, plant) -> bytes:
+    """The PNG of band figure ``name`` (in the painter process)."""
+    t = np.asarray(summary["e2_t"]["t"])
+    n = summary["runs_completed"]
+    if name == "attitude_bands.png":
+        return _png(_attitude_bands(t, summary["bands"], n, plant))
+    return _png(_error_bands(t, summary, n))
 
 
 def _preload_plotting() -> None:

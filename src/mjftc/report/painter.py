@@ -1,0 +1,107 @@
+"""A second process that draws figures while this one does the rest (Linux).
+
+matplotlib holds the GIL while it draws, so figures drawn in threads take turns on one
+core; the end of a campaign is four figures (about 0.25 s each on a 2-core VM) while the
+other core idles. :class:`Painter` forks one process for some of them.
+
+It is forked when it is made, and it must be made while the process has a single thread
+(:func:`start` checks): a fork copies every lock as it is, and one held by another thread
+would stay held in the child. It then takes jobs ``(function, args)`` from a pipe, one
+after another, and sends each result (or the exception's text) back. It never outlives
+its parent: it holds no end of the job pipe's writing side, so it reads end-of-file and
+exits as soon as the parent closes it or dies (killed included); it ignores Ctrl-C (the
+parent's to handle) and writes to no stream of the parent's (its stdout and stderr are
+/dev/null, so a caller waiting for the parent's output to close does not wait for it).
+"""
+
+from __future__ import annotations
+
+import os
+import sys
+import threading
+
+__all__ = ["Painter", "start"]
+
+
+def start() -> Painter | None:
+    """A running :class:`Painter`, or None where it cannot be forked safely: not Linux,
+    more than one thread in this process, or MJFTC_FIGURE_PROCESS=0."""
+    if (os.environ.get("MJFTC_FIGURE_PROCESS", "1") == "0"
+            or not sys.platform.startswith("linux") or threading.active_count() != 1):
+        return None
+    try:
+        return Painter()
+    except OSError:  # no process to be had: the caller draws everything itself
+        return None
+
+
+class Painter:
+    """One forked process running the jobs it is sent (module docstring)."""
+
+    def __init__(self):
+        import multiprocessing
+
+        ctx = multiprocessing.get_context("fork")
+        jobs_r, self._jobs = ctx.Pipe(duplex=False)
+        self._results, res_w = ctx.Pipe(duplex=False)
+        self._proc = ctx.Process(target=_serve, args=(jobs_r, self._jobs, self._results,
+                                                      res_w),
+                                 name="mjftc-painter", daemon=True)
+        self._proc.start()
+        jobs_r.close()
+        res_w.close()
+        self._sent = 0
+        self._got = 0
+
+    def submit(self, fn, *args) -> int:
+        """Send job ``fn(*args)`` (both picklable); returns its number (0, 1, ...)."""
+        self._jobs.send((fn, args))
+        self._sent += 1
+        return self._sent - 1
+
+    def result(self, timeout: float):
+        """The next job's result, in the order sent. Raises RuntimeError with the job's
+        exception text, or TimeoutError, or EOFError if the process is gone."""
+        if not self._results.poll(timeout):
+            raise TimeoutError(f"the painter sent nothing within {timeout:g} s")
+        ok, value = self._results.recv()
+        self._got += 1
+        if not ok:
+            raise RuntimeError(value)
+        return value
+
+    def close(self) -> None:
+        """End the process: it reads end-of-file once its job is done; one still busy
+        after a second is terminated."""
+        try:
+            self._jobs.close()
+            self._results.close()
+        finally:
+            self._proc.join(1.0)
+            if self._proc.is_alive():
+                self._proc.terminate()
+                self._proc.join(1.0)
+
+
+def _serve(jobs_r, jobs_w, res_r, res_w) -> None:  # pragma: no cover - in the child
+    import signal
+
+    jobs_w.close()  # so that the parent's end is the last: end-of-file when it goes
+    res_r.close()
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    null = os.open(os.devnull, os.O_RDWR)
+    os.dup2(null, 1)
+    os.dup2(null, 2)
+    while True:
+        try:
+            fn, args = jobs_r.recv()
+        except (EOFError, OSError):
+            return
+        try:
+            out = (True, fn(*args))
+        except Exception as exc:  # noqa: BLE001 - reported to the parent, which goes on
+            out = (False, f"{type(exc).__name__}: {exc}")
+        try:
+            res_w.send(out)
+        except (BrokenPipeError, OSError):
+            return

@@ -1,0 +1,121 @@
+"""The figure process (mjftc.report.painter) and the campaign's figures drawn by it: the
+same bytes as drawn in the campaign's own process, results in order, errors reported, and
+no process left behind when the parent ends or is killed. Each case runs in a fresh
+interpreter: the painter is forked only from a process with one thread."""
+
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+pytestmark = pytest.mark.skipif(not sys.platform.startswith("linux"),
+                                reason="the painter forks (Linux only)")
+
+
+def _python(code: str, **env) -> subprocess.CompletedProcess:
+    return subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                          timeout=300, env={**os.environ, **env})
+
+
+def test_jobs_in_order_errors_reported_and_closed():
+    r = _python("""
+import json, math, os
+from mjftc.report import painter
+p = painter.start()
+assert p is not None
+p.submit(math.sqrt, 16.0); p.submit(math.sqrt, -1.0); p.submit(os.getpid)
+out = [p.result(30)]
+try:
+    p.result(30)
+except RuntimeError as e:
+    out.append(str(e))
+child = p.result(30)
+out.append(child != os.getpid())
+p.close()
+out.append(p._proc.exitcode)
+print(json.dumps(out))
+""")
+    assert r.returncode == 0, r.stderr
+    assert json.loads(r.stdout) == [4.0, "ValueError: math domain error", True, 0]
+
+
+def test_not_started_beside_threads_or_when_turned_off():
+    r = _python("""
+import threading, time
+from mjftc.report import painter
+t = threading.Thread(target=time.sleep, args=(2,)); t.start()
+print(painter.start() is None)
+""")
+    assert r.stdout.split() == ["True"], r.stderr
+    r = _python("from mjftc.report import painter; print(painter.start() is None)",
+                MJFTC_FIGURE_PROCESS="0")
+    assert r.stdout.split() == ["True"], r.stderr
+
+
+@pytest.mark.parametrize("how", ["exit", "kill"])
+def test_no_process_outlives_its_parent(how):
+    """The parent ends without closing the painter (os._exit, as the console script ends,
+    or SIGKILL): the painter reads end-of-file and exits."""
+    code = """
+import os, signal, sys, time
+from mjftc.report import painter
+p = painter.start()
+p.submit(os.getpid)
+print(p.result(30), flush=True)
+if sys.argv[1] == "kill":
+    os.kill(os.getpid(), signal.SIGKILL)
+os._exit(0)
+"""
+    r = subprocess.run([sys.executable, "-c", code, how], capture_output=True, text=True,
+                       timeout=120)
+    child = int(r.stdout.split()[0])
+    t0 = time.monotonic()
+    while time.monotonic() - t0 < 10:
+        try:
+            os.kill(child, 0)
+        except ProcessLookupError:
+            break
+        # a zombie until its parent (init) reaps it: gone for our purpose
+        try:
+            if Path(f"/proc/{child}/stat").read_text().split()[2] == "Z":
+                break
+        except OSError:
+            break
+        time.sleep(0.05)
+    else:
+        pytest.fail(f"painter {child} still running 10 s after its parent ended ({how})")
+
+
+def test_campaign_figures_drawn_by_the_painter_are_the_same_bytes(tmp_path):
+    """A small campaign in a fresh process (the painter draws the band figures: checked)
+    and the same with MJFTC_FIGURE_PROCESS=0 (all drawn in the campaign's process)."""
+    code = """
+import sys
+from pathlib import Path
+from mjftc.report import campaign_figures as F, painter
+used, here = [], []
+start, png = painter.start, F._png
+painter.start = lambda: used.append(start()) or used[-1]
+F._png = lambda fig: here.append(1) or png(fig)  # the figures drawn in this process
+F.run_campaign_with_figures("paper", Path(sys.argv[1]), runs=40, seed=3, chunk=16)
+print(used[0] is not None, len(here))
+"""
+    a, b = tmp_path / "a", tmp_path / "b"
+    ra = subprocess.run([sys.executable, "-c", code, str(a)], capture_output=True, text=True,
+                        timeout=600)
+    rb = subprocess.run([sys.executable, "-c", code, str(b)], capture_output=True, text=True,
+                        timeout=600, env={**os.environ, "MJFTC_FIGURE_PROCESS": "0"})
+    assert ra.returncode == 0 and rb.returncode == 0, ra.stderr + rb.stderr
+    # with the painter, two of the four figures were drawn in the campaign's process
+    assert ra.stdout.split() == ["True", "2"], ra.stdout
+    assert rb.stdout.split() == ["False", "4"], rb.stdout
+    names = sorted(p.name for p in (a / "figures").glob("*.png"))
+    assert len(names) == 4
+    for n in names:
+        assert (a / "figures" / n).read_bytes() == (b / "figures" / n).read_bytes(), n
