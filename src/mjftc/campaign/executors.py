@@ -1,8 +1,9 @@
 """Executors of campaign chunks: in this process, local worker processes, or a Dask cluster.
 
-All expose ``imap_unordered(fn, tasks, key)`` yielding ``(key, result)`` as chunks finish
-(any order: the caller writes each chunk to its own region and reduces in run order later,
-so completion order never reaches a number), and ``close(cancel)``.
+All expose ``imap_unordered(fn, tasks, key)``, which submits the first tasks at once and
+returns an iterator of ``(key, result)`` as chunks finish (any order: the caller writes each
+chunk to its own region and reduces in run order later, so completion order never reaches a
+number; it may do other work before it asks for the first), and ``close(cancel)``.
 
 Workers return plain numpy arrays; only the process that owns the store writes it, so Dask
 workers need no access to the output directory.
@@ -41,8 +42,9 @@ def _init_worker(threads: int) -> None:
 
 
 def _bounded_imap(pool, fn: Callable, tasks: Iterable[tuple], key: Callable, limit: int):
-    """(key, result) of fn(*args) for every task as they finish, at most ``limit`` submitted
-    to ``pool`` at a time: memory does not grow with the number of chunks."""
+    """An iterator of (key, result) of fn(*args) for every task as they finish, at most
+    ``limit`` submitted to ``pool`` at a time (memory does not grow with the number of
+    chunks); the first ones are submitted now."""
     from concurrent.futures import FIRST_COMPLETED, wait
 
     tasks = iter(tasks)
@@ -54,13 +56,16 @@ def _bounded_imap(pool, fn: Callable, tasks: Iterable[tuple], key: Callable, lim
             if len(inflight) >= limit:
                 break
 
+    def results():
+        while inflight:
+            done, _ = wait(list(inflight), return_when=FIRST_COMPLETED)
+            for f in done:
+                k = inflight.pop(f)
+                yield k, f.result()
+            fill()
+
     fill()
-    while inflight:
-        done, _ = wait(list(inflight), return_when=FIRST_COMPLETED)
-        for f in done:
-            k = inflight.pop(f)
-            yield k, f.result()
-        fill()
+    return results()
 
 
 class InProcessExecutor:
@@ -81,7 +86,7 @@ class InProcessExecutor:
 
     def imap_unordered(self, fn: Callable, tasks: Iterable[tuple], key: Callable):
         # one queued chunk per pool: memory bounded, no idle thread
-        yield from _bounded_imap(self.pool, fn, tasks, key, self.threads + 1)
+        return _bounded_imap(self.pool, fn, tasks, key, self.threads + 1)
 
     def close(self, cancel: bool = False) -> None:
         # a running chunk cannot be interrupted inside the kernel; it finishes (a fraction
@@ -109,7 +114,7 @@ class LocalExecutor:
         self.description = f"{self.workers} local worker(s) x {self.threads} thread(s)"
 
     def imap_unordered(self, fn: Callable, tasks: Iterable[tuple], key: Callable):
-        yield from _bounded_imap(self.pool, fn, tasks, key, 2 * self.workers)
+        return _bounded_imap(self.pool, fn, tasks, key, 2 * self.workers)
 
     def close(self, cancel: bool = False) -> None:
         if cancel:
@@ -173,10 +178,14 @@ class DaskExecutor:
             f = self.client.submit(fn, *args, pure=False)
             keys[f.key] = key(args)
             self._submitted.append(f)
-        for f in as_completed(self._submitted, loop=self.client.loop):
-            res, k = f.result(), keys[f.key]
-            f.release()  # the worker may drop it: memory stays bounded by the chunks in flight
-            yield k, res
+
+        def results():
+            for f in as_completed(self._submitted, loop=self.client.loop):
+                res, k = f.result(), keys[f.key]
+                f.release()  # the worker may drop it: memory bounded by the chunks in flight
+                yield k, res
+
+        return results()
 
     def close(self, cancel: bool = False) -> None:
         try:

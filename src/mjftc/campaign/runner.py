@@ -401,6 +401,15 @@ def run_campaign(
 def _run(out, exists, led, sc, pb, text, h, seed, runs, chunk, record_step, ex, progress,
          spec=False):
     record = None
+    results = None
+
+    def start(lay, chunks):
+        # the chunks' results as they finish; the first chunks start now
+        rec_every = max(1, int(round(lay.record_step / pb.Ts)))
+        tasks = [(text, sc.base_dir, h, seed, *lay.bounds(c), rec_every, lay.metric_names,
+                  spec, c) for c in chunks]
+        return ex.imap_unordered(compute_chunk, tasks, key=lambda a: a[-1])
+
     if exists:
         lay = led.layout
     else:
@@ -427,8 +436,11 @@ def _run(out, exists, led, sc, pb, text, h, seed, runs, chunk, record_step, ex, 
             "run_rng": "numpy SeedSequence(seed, spawn_key=(run,))",
             "ledger": "committed chunks are listed in ../ledger.json",
         }
+        # the chunks of a new campaign start before its store is made: the chunk threads
+        # load the kernel while this thread makes the store (zarr's import and metadata,
+        # 0.3-0.5 s of Python, were on the critical path before the first chunk; measured)
+        results = start(lay, range(lay.n_chunks))
         led = st.create_store(out, lay, attrs, h, seed)
-    rec_every = max(1, int(round(lay.record_step / pb.Ts)))
     missing = led.missing
     total = lay.n_runs
     done = total - sum(lay.bounds(c)[1] - lay.bounds(c)[0] for c in missing)
@@ -436,9 +448,9 @@ def _run(out, exists, led, sc, pb, text, h, seed, runs, chunk, record_step, ex, 
         progress(done, total)
     if missing:
         grp = st.ChunkFiles(out, lay)  # chunk files as zarr writes them, without zarr
-        tasks = [(text, sc.base_dir, h, seed, *lay.bounds(c), rec_every, lay.metric_names,
-                  spec, c) for c in missing]
-        for c, data in ex.imap_unordered(compute_chunk, tasks, key=lambda a: a[-1]):
+        if results is None:
+            results = start(lay, missing)
+        for c, data in results:
             try:
                 st.write_chunk(grp, lay, c, data)
                 led.commit(c, st.chunk_files(out, lay, c))
