@@ -231,3 +231,24 @@ def test_report_of_a_damaged_campaign_says_resume(reference, tmp_path, capsys, d
     if damage == "delete":
         assert "1 committed chunk(s) have missing or damaged files (chunk 3)" in err, err
     assert not (d / "report.html").exists()
+
+
+def test_store_attributes_read_without_zarr_equal_zarrs(reference, tmp_path):
+    """storage.read_attrs (the campaign's summary and figures read the store's attributes
+    with it, not importing zarr) against zarr's own reading; a damaged or missing group
+    file is an error, not an empty dictionary."""
+    import zarr
+
+    root = reference / st.STORE_NAME
+    want = dict(zarr.open_group(str(root), mode="r", zarr_format=3).attrs)
+    assert st.read_attrs(root) == want and "scenario_toml" in want
+    bad = tmp_path / "bad"
+    bad.mkdir()
+    with pytest.raises(OSError):
+        st.read_attrs(bad)
+    (bad / "zarr.json").write_text('{"node_type": "array", "attributes": {}}')
+    with pytest.raises(ValueError, match="not the metadata of a zarr group"):
+        st.read_attrs(bad)
+    (bad / "zarr.json").write_text("{")
+    with pytest.raises(ValueError):
+        st.read_attrs(bad)

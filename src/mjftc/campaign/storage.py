@@ -430,6 +430,20 @@ def create_store(out: Path, lay: CampaignLayout, attrs: dict, scenario_hash: str
     return led
 
 
+def read_attrs(root: Path) -> dict:
+    """The attributes of the zarr v3 group at ``root`` (a store), read from its
+    ``zarr.json`` as zarr reads them, without importing zarr (0.2-0.3 s of a campaign's
+    command otherwise, measured). Raises OSError or ValueError for a missing or damaged
+    file."""
+    import json
+
+    doc = json.loads((Path(root) / "zarr.json").read_text())
+    if not isinstance(doc, dict) or doc.get("node_type") != "group" \
+            or not isinstance(doc.get("attributes", {}), dict):
+        raise ValueError(f"{root}/zarr.json: not the metadata of a zarr group")
+    return dict(doc.get("attributes", {}))
+
+
 def open_store(out: Path, mode: str = "r+", name: str = STORE_NAME):
     import zarr
 
@@ -641,8 +655,8 @@ class ChunkFiles:
         return self._zarr
 
     @property
-    def attrs(self):
-        return self.group.attrs
+    def attrs(self) -> dict:
+        return read_attrs(self.root)
 
     def __getitem__(self, name):
         d = self._direct.get(name)

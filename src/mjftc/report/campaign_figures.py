@@ -135,14 +135,13 @@ def _campaign_system(out: Path):
     """(scenario, system) of the campaign in ``out`` (from its store), for names and units;
     None if the store does not say."""
     import tomllib
-    import zarr
 
     from ..scenario.assemble import build_system
     from ..scenario.schema import scenario_from_dict
 
     try:
-        grp = zarr.open_group(str(out / st.STORE_NAME), mode="r", zarr_format=3)
-        sc = scenario_from_dict(tomllib.loads(grp.attrs["scenario_toml"]), "campaign scenario")
+        attrs = st.read_attrs(out / st.STORE_NAME)
+        sc = scenario_from_dict(tomllib.loads(attrs["scenario_toml"]), "campaign scenario")
         return sc, build_system(sc)
     except Exception:  # figures with generic labels rather than none
         return None
