@@ -29,20 +29,20 @@ import json, math, os
 from mjftc.report import painter
 p = painter.start()
 assert p is not None
-p.submit(math.sqrt, 16.0); p.submit(math.sqrt, -1.0); p.submit(os.getpid)
-out = [p.result(30)]
+jobs = [p.submit(math.sqrt, 16.0), p.submit(math.sqrt, -1.0), p.submit(os.getpid)]
+child = p.result(jobs[2], 30)  # a later job's result first: the others are kept
+out = [p.result(jobs[0], 30)]
 try:
-    p.result(30)
-except RuntimeError as e:
+    p.result(jobs[1], 30)
+except ValueError as e:  # the job's own exception
     out.append(str(e))
-child = p.result(30)
 out.append(child != os.getpid())
 p.close()
 out.append(p._proc.exitcode)
 print(json.dumps(out))
 """)
     assert r.returncode == 0, r.stderr
-    assert json.loads(r.stdout) == [4.0, "ValueError: math domain error", True, 0]
+    assert json.loads(r.stdout) == [4.0, "math domain error", True, 0]
 
 
 def test_not_started_beside_threads_or_when_turned_off():
@@ -66,8 +66,7 @@ def test_no_process_outlives_its_parent(how):
 import os, signal, sys, time
 from mjftc.report import painter
 p = painter.start()
-p.submit(os.getpid)
-print(p.result(30), flush=True)
+print(p.result(p.submit(os.getpid), 30), flush=True)
 if sys.argv[1] == "kill":
     os.kill(os.getpid(), signal.SIGKILL)
 os._exit(0)
@@ -119,3 +118,51 @@ print(used[0] is not None, len(here))
     assert len(names) == 4
     for n in names:
         assert (a / "figures" / n).read_bytes() == (b / "figures" / n).read_bytes(), n
+
+
+def test_a_painter_that_dies_at_once_changes_nothing(tmp_path):
+    """The painter killed as soon as it is forked: the campaign makes its store and draws
+    every figure itself; the same store files and figures as with a working painter."""
+    code = """
+import sys
+from pathlib import Path
+from mjftc.report import campaign_figures as F, painter
+start = painter.start
+def dead():
+    p = start()
+    p._proc.kill()
+    p._proc.join()
+    return p
+if sys.argv[2] == "dead":
+    painter.start = dead
+F.run_campaign_with_figures("paper", Path(sys.argv[1]), runs=40, seed=3, chunk=16)
+"""
+    out = {}
+    for how in ("dead", "alive"):
+        out[how] = tmp_path / how
+        r = subprocess.run([sys.executable, "-c", code, str(out[how]), how],
+                           capture_output=True, text=True, timeout=600)
+        assert r.returncode == 0, r.stderr
+    a, b = out["dead"], out["alive"]
+    files = sorted(p.relative_to(a).as_posix() for p in a.rglob("*") if p.is_file())
+    assert files == sorted(p.relative_to(b).as_posix() for p in b.rglob("*") if p.is_file())
+    for f in files:
+        if f.endswith(".png") or "/c/" in f:  # figures and chunk files: the same bytes
+            assert (a / f).read_bytes() == (b / f).read_bytes(), f
+
+
+def test_a_store_the_painter_cannot_make_is_the_same_one_line_error(tmp_path):
+    """--out under a file: the painter's create_store fails; the campaign reports it as it
+    does when it makes the store itself (one line, exit 2, nothing written)."""
+    (tmp_path / "afile").write_text("")
+    out = tmp_path / "afile" / "mc"
+    got = []
+    for v in ("1", "0"):
+        r = subprocess.run([sys.executable, "-c", "from mjftc.cli import main; main()",
+                            "montecarlo", "paper", "--runs", "10", "--out", str(out)],
+                           capture_output=True, text=True, timeout=300,
+                           env={**os.environ, "MJFTC_FIGURE_PROCESS": v})
+        got.append((r.returncode, r.stderr))
+    assert got[0] == got[1] and got[0][0] == 2, got
+    assert len(got[0][1].strip().splitlines()) == 1 and "Traceback" not in got[0][1]
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["afile"]

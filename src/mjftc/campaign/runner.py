@@ -26,8 +26,10 @@ command that asks for them calls after :func:`run_campaign`.
 
 from __future__ import annotations
 
+import contextvars
 import math
 from collections.abc import Callable
+from contextlib import contextmanager
 from pathlib import Path
 
 import numpy as np
@@ -39,13 +41,31 @@ from ..sim.budget import TIME_LIMIT
 from . import storage as st
 from .summary import Record, summarize
 
-__all__ = ["run_campaign", "compute_chunk", "summarize", "DEFAULT_CHUNK", "DEFAULT_RECORD_STEP"]
+__all__ = ["run_campaign", "compute_chunk", "summarize", "store_maker", "DEFAULT_CHUNK",
+           "DEFAULT_RECORD_STEP"]
 
 DEFAULT_CHUNK = 256
 DEFAULT_RECORD_STEP = 0.01  # s
 
 # ------------------------------------------------------------------------------ workers
 _PROBLEMS: dict = {}
+
+_STORE_MAKER: contextvars.ContextVar = contextvars.ContextVar("mjftc_store_maker",
+                                                              default=None)
+
+
+@contextmanager
+def store_maker(fn):
+    """Within the block a new campaign's store is made by ``fn(out, lay, attrs, h, seed)``,
+    which starts :func:`storage.create_store` elsewhere (another process: zarr's import
+    and the metadata, Python that would hold this process's GIL while the chunk threads
+    load the kernel) and returns a callable that waits for its Ledger, raising what
+    create_store raised (or None: then this process makes it)."""
+    token = _STORE_MAKER.set(fn)
+    try:
+        yield
+    finally:
+        _STORE_MAKER.reset(token)
 
 
 def _problem(toml_text: str, base_dir: str | None, h: str):
@@ -437,10 +457,13 @@ def _run(out, exists, led, sc, pb, text, h, seed, runs, chunk, record_step, ex, 
             "ledger": "committed chunks are listed in ../ledger.json",
         }
         # the chunks of a new campaign start before its store is made: the chunk threads
-        # load the kernel while this thread makes the store (zarr's import and metadata,
-        # 0.3-0.5 s of Python, were on the critical path before the first chunk; measured)
+        # load the kernel while the store is made (zarr's import and metadata, 0.3-0.5 s
+        # of Python, were on the critical path before the first chunk; measured), by
+        # another process if store_maker says so, else by this thread
+        make = _STORE_MAKER.get()
+        made = make(out, lay, attrs, h, seed) if make is not None else None
         results = start(lay, range(lay.n_chunks))
-        led = st.create_store(out, lay, attrs, h, seed)
+        led = made() if made is not None else st.create_store(out, lay, attrs, h, seed)
     missing = led.missing
     total = lay.n_runs
     done = total - sum(lay.bounds(c)[1] - lay.bounds(c)[0] for c in missing)

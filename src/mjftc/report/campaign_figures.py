@@ -8,6 +8,7 @@ runs it: the store and summary (:func:`mjftc.campaign.runner.run_campaign`), the
 
 from __future__ import annotations
 
+import contextlib
 import threading
 from collections.abc import Callable
 from pathlib import Path
@@ -16,7 +17,7 @@ import numpy as np
 
 from ..analysis.statistics import Z95
 from ..campaign import storage as st
-from ..campaign.runner import run_campaign
+from ..campaign.runner import run_campaign, store_maker
 from ..campaign.summary import beside_bands
 from ..io import atomic_write_bytes
 
@@ -35,18 +36,46 @@ def run_campaign_with_figures(scenario, out: Path, *,
     from . import painter as painting
 
     calls = []
-    # forked now, while this process has one thread (the chunk threads start later); it
-    # imports matplotlib while the chunks run
+    # forked now, while this process has one thread (the chunk threads start later): it
+    # imports zarr and makes a new campaign's store (runner.store_maker), then imports
+    # matplotlib while the chunks run, and draws the band figures at the end
     painter = painting.start()
     if painter is not None:
-        painter.submit(_preload_plotting)
+        try:
+            painter.submit(_import_zarr)
+        except OSError:  # gone already: everything is done here
+            painter.close()
+            painter = None
+
+    def make_store(out_, lay, attrs, h, seed):
+        try:
+            job = painter.submit(st.create_store, out_, lay, attrs, h, seed)
+        except OSError:  # the painter is gone: made here (runner.store_maker)
+            return None
+
+        def wait():
+            try:
+                return painter.result(job, _PAINTER_TIMEOUT)
+            except (EOFError, TimeoutError, BrokenPipeError, ConnectionError):
+                # the painter is gone: the store it made, or one made here
+                if (Path(out_) / st.LEDGER_NAME).is_file():
+                    return st.open_ledger(out_)
+                return st.create_store(out_, lay, attrs, h, seed)
+
+        return wait
 
     def cb(done, total):
         # the first call: arguments, store and executor are ready, no chunk has run; the
         # second: a chunk is committed, the kernel runs on the chunk threads. matplotlib is
         # imported then, not beside the chunk threads' loading of the kernel: Python both,
-        # they would take turns while the second core waits
+        # they would take turns while the second core waits (the painter imports it on the
+        # first call)
         calls.append(done)
+        if len(calls) == 1 and painter is not None:
+            try:
+                painter.submit(_preload_plotting)
+            except OSError:  # the painter is gone: the band figures are drawn here
+                pass
         if len(calls) == 2:
             threading.Thread(target=_preload_plotting, name="mjftc-preload",
                              daemon=True).start()
@@ -82,15 +111,14 @@ def run_campaign_with_figures(scenario, out: Path, *,
             later.clear()
 
     try:
-        with beside_bands(beside, then):
+        with beside_bands(beside, then), (store_maker(make_store) if painter is not None
+                                          else contextlib.nullcontext()):
             summary = run_campaign(scenario, out, progress=cb, **kw)
-        if later:
+        for name, job in later.items():
             try:
-                painter.result(_PAINTER_TIMEOUT)  # the preload's
-                for name in later:
-                    early[name] = painter.result(_PAINTER_TIMEOUT)
-            except (RuntimeError, TimeoutError, EOFError, OSError):
-                pass  # what is missing is drawn here (and any error reported)
+                early[name] = painter.result(job, _PAINTER_TIMEOUT)
+            except Exception:  # noqa: BLE001 - drawn here instead (and any error reported)
+                pass
     finally:
         if painter is not None:
             painter.close()
@@ -110,6 +138,11 @@ def run_campaign_with_figures(scenario, out: Path, *,
 #: waited for before they are drawn here instead (s)
 _BAND_FIGURES = ("attitude_bands.png", "error_bands.png")
 _PAINTER_TIMEOUT = 60.0
+
+
+def _import_zarr() -> None:
+    """In the painter, before it makes a store: zarr's import (about 0.3 s)."""
+    import zarr  # noqa: F401
 
 
 def _draw_band_figure(name: str, summary: dict, plant) -> bytes:

@@ -51,7 +51,7 @@ class Painter:
         jobs_r.close()
         res_w.close()
         self._sent = 0
-        self._got = 0
+        self._done: dict[int, tuple[bool, object]] = {}
 
     def submit(self, fn, *args) -> int:
         """Send job ``fn(*args)`` (both picklable); returns its number (0, 1, ...)."""
@@ -59,15 +59,22 @@ class Painter:
         self._sent += 1
         return self._sent - 1
 
-    def result(self, timeout: float):
-        """The next job's result, in the order sent. Raises RuntimeError with the job's
-        exception text, or TimeoutError, or EOFError if the process is gone."""
-        if not self._results.poll(timeout):
-            raise TimeoutError(f"the painter sent nothing within {timeout:g} s")
-        ok, value = self._results.recv()
-        self._got += 1
+    def result(self, job: int, timeout: float):
+        """Job ``job``'s result (the jobs run in the order sent; a later job's result can
+        be asked for first). Raises the job's exception (or a RuntimeError with its text
+        when it does not pickle), TimeoutError, or EOFError if the process is gone."""
+        import time
+
+        end = time.monotonic() + timeout
+        while job not in self._done:
+            left = end - time.monotonic()
+            if left <= 0 or not self._results.poll(left):
+                raise TimeoutError(f"the painter sent nothing within {timeout:g} s")
+            k, ok, value = self._results.recv()
+            self._done[k] = (ok, value)
+        ok, value = self._done.pop(job)
         if not ok:
-            raise RuntimeError(value)
+            raise value
         return value
 
     def close(self) -> None:
@@ -92,16 +99,24 @@ def _serve(jobs_r, jobs_w, res_r, res_w) -> None:  # pragma: no cover - in the c
     null = os.open(os.devnull, os.O_RDWR)
     os.dup2(null, 1)
     os.dup2(null, 2)
+    import pickle
+
+    job = 0
     while True:
         try:
             fn, args = jobs_r.recv()
         except (EOFError, OSError):
             return
         try:
-            out = (True, fn(*args))
+            out = (job, True, fn(*args))
         except Exception as exc:  # noqa: BLE001 - reported to the parent, which goes on
-            out = (False, f"{type(exc).__name__}: {exc}")
+            try:
+                pickle.loads(pickle.dumps(exc))
+                out = (job, False, exc)
+            except Exception:  # noqa: BLE001 - its text, then
+                out = (job, False, RuntimeError(f"{type(exc).__name__}: {exc}"))
         try:
             res_w.send(out)
         except (BrokenPipeError, OSError):
             return
+        job += 1
