@@ -2,6 +2,7 @@
 
 import os
 import stat
+import time
 
 import pytest
 
@@ -47,3 +48,28 @@ def test_permissions_follow_a_restrictive_umask(tmp_path, umask_027):
     with umask_027.staged_dir(tmp_path / "d"):
         pass
     assert _mode(tmp_path / "d") == 0o750
+
+
+@pytest.mark.skipif(not os.path.isdir("/proc/self"), reason="zombies are read from /proc")
+def test_a_dead_but_unreaped_writer_leaves_stale_files(tmp_path):
+    """A staging directory whose process has exited but is not yet reaped (a zombie: a
+    killed campaign's painter waits for init to reap it) is stale and removed; one of a
+    running process is kept."""
+    from mjftc.io import remove_stale
+
+    pid = os.fork()
+    if pid == 0:  # the child exits at once; not waited for until the end: a zombie
+        os._exit(0)
+    try:
+        for _ in range(200):
+            if open(f"/proc/{pid}/stat").read().rsplit(")", 1)[-1].split()[0] == "Z":
+                break
+            time.sleep(0.01)
+        dead = tmp_path / f".mc.{pid}-abc.staging"
+        live = tmp_path / f".mc.{os.getppid()}-abc.staging"
+        dead.mkdir()
+        live.mkdir()
+        assert remove_stale(tmp_path, ".mc.", ".staging") == [dead]
+        assert live.exists() and not dead.exists()
+    finally:
+        os.waitpid(pid, 0)

@@ -39,7 +39,19 @@ def _alive(pid: int) -> bool:
         return False
     except (PermissionError, OverflowError):
         return True  # another user's process (or not a pid): not ours to remove
-    return True
+    return not _zombie(pid)
+
+
+def _zombie(pid: int) -> bool:
+    """Whether ``pid`` has exited but is not yet reaped (Linux): it writes nothing any
+    more. A campaign's painter process (mjftc.report.painter) killed with its parent is
+    one until init reaps it, which some inits do late or never."""
+    try:
+        stat = Path(f"/proc/{pid}/stat").read_text()
+    except OSError:
+        return False
+    fields = stat.rsplit(")", 1)[-1].split()  # after "pid (comm)", comm may hold spaces
+    return bool(fields) and fields[0] == "Z"
 
 
 #: a temporary name without a process id (written before they carried one) is stale once
