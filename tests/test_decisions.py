@@ -27,13 +27,15 @@ def _late_max_angles(t, x):
                                         (1.0, (0.090, 0.115, 0.047)),
                                         (30.0, (0.016, 0.019, 0.0003))])
 def test_epsilon_table(eps, table):
-    """DECISIONS "Gains": max |phi|, |theta|, |psi| for t > 3 s per epsilon, to the table's
-    three digits (rtol 3 %, atol 5e-5 rad for the 0.0003 entry)."""
+    """DECISIONS "Gains": max |phi|, |theta|, |psi| for t > 3 s per epsilon, the table's
+    values to 10 % or 5e-4 rad: a late maximum of a chattering run moves with the
+    machine's last bits (AVX-512 and AVX2 hosts: 0.289 and 0.299 rad for eps = 0.1, psi
+    0.0003 and 0.0006 rad for eps = 30; DECISIONS), the decision it supports does not."""
     sc = resolve_scenario("paper")
     sc.controller.epsilon = eps
     res = simulate_problem(build_problem(sc), seed=1)
     got = _late_max_angles(res.t, res.x[0])
-    np.testing.assert_allclose(got, table, rtol=0.03, atol=5e-5)
+    np.testing.assert_allclose(got, table, rtol=0.1, atol=5e-4)
     assert (np.max(got) < 0.02) == (eps == 30.0)  # only the default meets the target
 
 
@@ -61,8 +63,9 @@ def test_dropping_the_37_factor_misses_the_target(monkeypatch):
     monkeypatch.setattr(nftsm.NFTSM, "accel", _without_37_factor)
     ref = reference_run(pb, 1, 0)
     without = _late_max_angles(ref.t, ref.x)
-    np.testing.assert_allclose(with_factor, (0.0161, 0.0185, 0.0003), rtol=0.03, atol=5e-5)
-    np.testing.assert_allclose(without, (0.0229, 0.0253, 0.0015), rtol=0.03, atol=5e-5)
+    # to 10 % or 5e-4 rad: these late maxima move with the machine (test_epsilon_table)
+    np.testing.assert_allclose(with_factor, (0.0161, 0.0185, 0.0003), rtol=0.1, atol=5e-4)
+    np.testing.assert_allclose(without, (0.0229, 0.0253, 0.0015), rtol=0.1, atol=5e-4)
     assert np.max(with_factor) < 0.02 < np.max(without)
 
 

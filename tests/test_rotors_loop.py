@@ -205,8 +205,11 @@ def test_rotor_vehicle_runs_on_the_kernel_and_the_linear_kinds_delayed_too(tmp_p
     ref = reference_run(pb, pb.scenario.simulation.seed, 0)
     n = pb.system.n
     np.testing.assert_allclose(res.x[0], ref.x[:, :n], rtol=0, atol=1e-9)
-    np.testing.assert_allclose(res.plant["x"][0], ref.x[:, n:], rtol=1e-12)
-    np.testing.assert_allclose(res.plant["command"][0], ref.command, rtol=1e-12)
+    # the rotor speeds and commands to 1e-10 relative (2e-12 measured on an AVX2 host,
+    # tighter on AVX-512 ones: numpy's and the kernel's transcendental functions differ
+    # in their last bits by host)
+    np.testing.assert_allclose(res.plant["x"][0], ref.x[:, n:], rtol=1e-10)
+    np.testing.assert_allclose(res.plant["command"][0], ref.command, rtol=1e-10)
     np.testing.assert_array_equal(res.plant["believed"][0], ref.believed)
     np.testing.assert_array_equal(res.plant["saturated"][0], ref.saturated)
     np.testing.assert_allclose(res.u[0], ref.u, rtol=0, atol=1e-9)
@@ -227,9 +230,9 @@ def test_rotor_vehicle_runs_on_the_kernel_and_the_linear_kinds_delayed_too(tmp_p
     assert len(rows) == ref.t.size
     for j, name in enumerate(ref.command_names):
         np.testing.assert_allclose([float(row[f"cmd:{name}"]) for row in rows],
-                                   ref.command[:, j], rtol=1e-12)
+                                   ref.command[:, j], rtol=1e-10)
     np.testing.assert_allclose([float(row["x:" + ref.state_names[n]]) for row in rows],
-                               ref.x[:, n], rtol=1e-12)
+                               ref.x[:, n], rtol=1e-10)
     assert [int(row["believed_mode"]) for row in rows] == list(ref.believed + 1)
     short = tmp_path / "short.toml"
     short.write_text(tomli_w.dumps(scenario_dict(_scenario(simulation={"horizon": 0.2}))))
