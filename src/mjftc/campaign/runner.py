@@ -26,8 +26,10 @@ command that asks for them calls after :func:`run_campaign`.
 
 from __future__ import annotations
 
+import contextvars
 import math
 from collections.abc import Callable
+from contextlib import contextmanager
 from pathlib import Path
 
 import numpy as np
@@ -39,13 +41,31 @@ from ..sim.budget import TIME_LIMIT
 from . import storage as st
 from .summary import Record, summarize
 
-__all__ = ["run_campaign", "compute_chunk", "summarize", "DEFAULT_CHUNK", "DEFAULT_RECORD_STEP"]
+__all__ = ["run_campaign", "compute_chunk", "summarize", "store_maker", "DEFAULT_CHUNK",
+           "DEFAULT_RECORD_STEP"]
 
 DEFAULT_CHUNK = 256
 DEFAULT_RECORD_STEP = 0.01  # s
 
 # ------------------------------------------------------------------------------ workers
 _PROBLEMS: dict = {}
+
+_STORE_MAKER: contextvars.ContextVar = contextvars.ContextVar("mjftc_store_maker",
+                                                              default=None)
+
+
+@contextmanager
+def store_maker(fn):
+    """Within the block a new campaign's store is made by ``fn(out, lay, attrs, h, seed)``,
+    which starts :func:`storage.create_store` elsewhere (another process: zarr's import
+    and the metadata, Python that would hold this process's GIL while the chunk threads
+    load the kernel) and returns a callable that waits for its Ledger, raising what
+    create_store raised (or None: then this process makes it)."""
+    token = _STORE_MAKER.set(fn)
+    try:
+        yield
+    finally:
+        _STORE_MAKER.reset(token)
 
 
 def _problem(toml_text: str, base_dir: str | None, h: str):
@@ -81,6 +101,7 @@ def _flat_batch(d: dict, names: tuple[str, ...], prefix: str = "") -> dict[str, 
 
 def chunk_arrays(res, metric_names) -> dict[str, np.ndarray]:
     """The stored arrays of the runs of one :class:`~mjftc.sim.result.SimResult`."""
+    from ..analysis import metrics_kernel
     from ..analysis.metrics import batch_metrics
 
     R = res.n_runs
@@ -88,7 +109,11 @@ def chunk_arrays(res, metric_names) -> dict[str, np.ndarray]:
     k = pb.second_order.k
     N = pb.system.n_modes
     norms: dict = {}
-    flat = _flat_batch(batch_metrics(res, keep=norms), pb.system.state_names)
+    # the kernel's record measured in one compiled pass (the same bits; 3.7x less CPU
+    # than numpy's expressions, docs/PERFORMANCE.md), any other by numpy
+    measure = (metrics_kernel.kernel_batch_metrics if metrics_kernel.applies(res)
+               else batch_metrics)
+    flat = _flat_batch(measure(res, keep=norms), pb.system.state_names)
     met = np.full((len(metric_names), R), np.nan)
     for j, name in enumerate(metric_names):
         if name in flat:
@@ -396,6 +421,15 @@ def run_campaign(
 def _run(out, exists, led, sc, pb, text, h, seed, runs, chunk, record_step, ex, progress,
          spec=False):
     record = None
+    results = None
+
+    def start(lay, chunks):
+        # the chunks' results as they finish; the first chunks start now
+        rec_every = max(1, int(round(lay.record_step / pb.Ts)))
+        tasks = [(text, sc.base_dir, h, seed, *lay.bounds(c), rec_every, lay.metric_names,
+                  spec, c) for c in chunks]
+        return ex.imap_unordered(compute_chunk, tasks, key=lambda a: a[-1])
+
     if exists:
         lay = led.layout
     else:
@@ -422,8 +456,14 @@ def _run(out, exists, led, sc, pb, text, h, seed, runs, chunk, record_step, ex, 
             "run_rng": "numpy SeedSequence(seed, spawn_key=(run,))",
             "ledger": "committed chunks are listed in ../ledger.json",
         }
-        led = st.create_store(out, lay, attrs, h, seed)
-    rec_every = max(1, int(round(lay.record_step / pb.Ts)))
+        # the chunks of a new campaign start before its store is made: the chunk threads
+        # load the kernel while the store is made (zarr's import and metadata, 0.3-0.5 s
+        # of Python, were on the critical path before the first chunk; measured), by
+        # another process if store_maker says so, else by this thread
+        make = _STORE_MAKER.get()
+        made = make(out, lay, attrs, h, seed) if make is not None else None
+        results = start(lay, range(lay.n_chunks))
+        led = made() if made is not None else st.create_store(out, lay, attrs, h, seed)
     missing = led.missing
     total = lay.n_runs
     done = total - sum(lay.bounds(c)[1] - lay.bounds(c)[0] for c in missing)
@@ -431,9 +471,9 @@ def _run(out, exists, led, sc, pb, text, h, seed, runs, chunk, record_step, ex, 
         progress(done, total)
     if missing:
         grp = st.ChunkFiles(out, lay)  # chunk files as zarr writes them, without zarr
-        tasks = [(text, sc.base_dir, h, seed, *lay.bounds(c), rec_every, lay.metric_names,
-                  spec, c) for c in missing]
-        for c, data in ex.imap_unordered(compute_chunk, tasks, key=lambda a: a[-1]):
+        if results is None:
+            results = start(lay, missing)
+        for c, data in results:
             try:
                 st.write_chunk(grp, lay, c, data)
                 led.commit(c, st.chunk_files(out, lay, c))

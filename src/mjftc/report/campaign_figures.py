@@ -8,6 +8,7 @@ runs it: the store and summary (:func:`mjftc.campaign.runner.run_campaign`), the
 
 from __future__ import annotations
 
+import contextlib
 import threading
 from collections.abc import Callable
 from pathlib import Path
@@ -16,7 +17,7 @@ import numpy as np
 
 from ..analysis.statistics import Z95
 from ..campaign import storage as st
-from ..campaign.runner import run_campaign
+from ..campaign.runner import run_campaign, store_maker
 from ..campaign.summary import beside_bands
 from ..io import atomic_write_bytes
 
@@ -27,17 +28,54 @@ def run_campaign_with_figures(scenario, out: Path, *,
                               progress: Callable[[int, int], None] | None = None,
                               **kw) -> dict:
     """:func:`~mjftc.campaign.runner.run_campaign` (same arguments), then
-    :func:`write_figures`; matplotlib is imported while the chunks run, and the two
-    figures that need no percentile band are drawn while the summary computes the bands
-    (:func:`mjftc.campaign.summary.beside_bands`), written after summary.json."""
+    :func:`write_figures`; matplotlib is imported while the chunks run, the two figures
+    that need no percentile band are drawn while the summary computes the bands
+    (:func:`mjftc.campaign.summary.beside_bands`), and the two that need them by a second
+    process (:mod:`.painter`) while this one finishes the others and summary.json; all
+    are written after summary.json. The figures are the same bytes whoever draws them."""
+    from . import painter as painting
+
     calls = []
+    # forked now, while this process has one thread (the chunk threads start later): it
+    # imports zarr and makes a new campaign's store (runner.store_maker), then imports
+    # matplotlib while the chunks run, and draws the band figures at the end
+    painter = painting.start()
+    if painter is not None:
+        try:
+            painter.submit(_import_zarr)
+        except OSError:  # gone already: everything is done here
+            painter.close()
+            painter = None
+
+    def make_store(out_, lay, attrs, h, seed):
+        try:
+            job = painter.submit(st.create_store, out_, lay, attrs, h, seed)
+        except OSError:  # the painter is gone: made here (runner.store_maker)
+            return None
+
+        def wait():
+            try:
+                return painter.result(job, _PAINTER_TIMEOUT)
+            except (EOFError, TimeoutError, BrokenPipeError, ConnectionError):
+                # the painter is gone: the store it made, or one made here
+                if (Path(out_) / st.LEDGER_NAME).is_file():
+                    return st.open_ledger(out_)
+                return st.create_store(out_, lay, attrs, h, seed)
+
+        return wait
 
     def cb(done, total):
         # the first call: arguments, store and executor are ready, no chunk has run; the
         # second: a chunk is committed, the kernel runs on the chunk threads. matplotlib is
         # imported then, not beside the chunk threads' loading of the kernel: Python both,
-        # they would take turns while the second core waits
+        # they would take turns while the second core waits (the painter imports it on the
+        # first call)
         calls.append(done)
+        if len(calls) == 1 and painter is not None:
+            try:
+                painter.submit(_preload_plotting)
+            except OSError:  # the painter is gone: the band figures are drawn here
+                pass
         if len(calls) == 2:
             threading.Thread(target=_preload_plotting, name="mjftc-preload",
                              daemon=True).start()
@@ -45,6 +83,7 @@ def run_campaign_with_figures(scenario, out: Path, *,
             progress(done, total)
 
     early: dict[str, bytes] = {}
+    later: dict = {}
 
     def beside(summary):
         # the two figures that need no percentile band, drawn while the bands are computed
@@ -57,8 +96,32 @@ def run_campaign_with_figures(scenario, out: Path, *,
         except Exception:  # noqa: BLE001 - write_figures draws them again and reports it
             early.clear()
 
-    with beside_bands(beside):
-        summary = run_campaign(scenario, out, progress=cb, **kw)
+    def then(summary):
+        # the two band figures, by the painter while summary.json is written here (and
+        # the figures above drawn, when the bands came first)
+        if painter is None:
+            return
+        part = {k: summary[k] for k in ("e2_t", "bands", "exact_second_moment",
+                                        "runs_completed")}
+        plant = _campaign_system(Path(out))
+        try:
+            for name in _BAND_FIGURES:
+                later[name] = painter.submit(_draw_band_figure, name, part, plant)
+        except OSError:  # the painter is gone: they are drawn here
+            later.clear()
+
+    try:
+        with beside_bands(beside, then), (store_maker(make_store) if painter is not None
+                                          else contextlib.nullcontext()):
+            summary = run_campaign(scenario, out, progress=cb, **kw)
+        for name, job in later.items():
+            try:
+                early[name] = painter.result(job, _PAINTER_TIMEOUT)
+            except Exception:  # noqa: BLE001 - drawn here instead (and any error reported)
+                pass
+    finally:
+        if painter is not None:
+            painter.close()
     try:
         _write_figures(out, summary, early)
     except OSError as exc:
@@ -69,6 +132,26 @@ def run_campaign_with_figures(scenario, out: Path, *,
                            "committed; free space and run it again with resume=True to draw "
                            "them") from None
     return summary
+
+
+#: the figures the painter draws (they need the bands), and how long their result is
+#: waited for before they are drawn here instead (s)
+_BAND_FIGURES = ("attitude_bands.png", "error_bands.png")
+_PAINTER_TIMEOUT = 60.0
+
+
+def _import_zarr() -> None:
+    """In the painter, before it makes a store: zarr's import (about 0.3 s)."""
+    import zarr  # noqa: F401
+
+
+def _draw_band_figure(name: str, summary: dict, plant) -> bytes:
+    """The PNG of band figure ``name`` (in the painter process)."""
+    t = np.asarray(summary["e2_t"]["t"])
+    n = summary["runs_completed"]
+    if name == "attitude_bands.png":
+        return _png(_attitude_bands(t, summary["bands"], n, plant))
+    return _png(_error_bands(t, summary, n))
 
 
 def _preload_plotting() -> None:
@@ -85,14 +168,13 @@ def _campaign_system(out: Path):
     """(scenario, system) of the campaign in ``out`` (from its store), for names and units;
     None if the store does not say."""
     import tomllib
-    import zarr
 
     from ..scenario.assemble import build_system
     from ..scenario.schema import scenario_from_dict
 
     try:
-        grp = zarr.open_group(str(out / st.STORE_NAME), mode="r", zarr_format=3)
-        sc = scenario_from_dict(tomllib.loads(grp.attrs["scenario_toml"]), "campaign scenario")
+        attrs = st.read_attrs(out / st.STORE_NAME)
+        sc = scenario_from_dict(tomllib.loads(attrs["scenario_toml"]), "campaign scenario")
         return sc, build_system(sc)
     except Exception:  # figures with generic labels rather than none
         return None

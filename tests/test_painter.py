@@ -1,0 +1,168 @@
+"""The figure process (mjftc.report.painter) and the campaign's figures drawn by it: the
+same bytes as drawn in the campaign's own process, results in order, errors reported, and
+no process left behind when the parent ends or is killed. Each case runs in a fresh
+interpreter: the painter is forked only from a process with one thread."""
+
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+pytestmark = pytest.mark.skipif(not sys.platform.startswith("linux"),
+                                reason="the painter forks (Linux only)")
+
+
+def _python(code: str, **env) -> subprocess.CompletedProcess:
+    return subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                          timeout=300, env={**os.environ, **env})
+
+
+def test_jobs_in_order_errors_reported_and_closed():
+    r = _python("""
+import json, math, os
+from mjftc.report import painter
+p = painter.start()
+assert p is not None
+jobs = [p.submit(math.sqrt, 16.0), p.submit(math.sqrt, -1.0), p.submit(os.getpid)]
+child = p.result(jobs[2], 30)  # a later job's result first: the others are kept
+out = [p.result(jobs[0], 30)]
+try:
+    p.result(jobs[1], 30)
+except ValueError as e:  # the job's own exception
+    out.append(str(e))
+out.append(child != os.getpid())
+p.close()
+out.append(p._proc.exitcode)
+print(json.dumps(out))
+""")
+    assert r.returncode == 0, r.stderr
+    assert json.loads(r.stdout) == [4.0, "math domain error", True, 0]
+
+
+def test_not_started_beside_threads_or_when_turned_off():
+    r = _python("""
+import threading, time
+from mjftc.report import painter
+t = threading.Thread(target=time.sleep, args=(2,)); t.start()
+print(painter.start() is None)
+""")
+    assert r.stdout.split() == ["True"], r.stderr
+    r = _python("from mjftc.report import painter; print(painter.start() is None)",
+                MJFTC_FIGURE_PROCESS="0")
+    assert r.stdout.split() == ["True"], r.stderr
+
+
+@pytest.mark.parametrize("how", ["exit", "kill"])
+def test_no_process_outlives_its_parent(how):
+    """The parent ends without closing the painter (os._exit, as the console script ends,
+    or SIGKILL): the painter reads end-of-file and exits."""
+    code = """
+import os, signal, sys, time
+from mjftc.report import painter
+p = painter.start()
+print(p.result(p.submit(os.getpid), 30), flush=True)
+if sys.argv[1] == "kill":
+    os.kill(os.getpid(), signal.SIGKILL)
+os._exit(0)
+"""
+    r = subprocess.run([sys.executable, "-c", code, how], capture_output=True, text=True,
+                       timeout=120)
+    child = int(r.stdout.split()[0])
+    t0 = time.monotonic()
+    while time.monotonic() - t0 < 10:
+        try:
+            os.kill(child, 0)
+        except ProcessLookupError:
+            break
+        # a zombie until its parent (init) reaps it: gone for our purpose
+        try:
+            if Path(f"/proc/{child}/stat").read_text().split()[2] == "Z":
+                break
+        except OSError:
+            break
+        time.sleep(0.05)
+    else:
+        pytest.fail(f"painter {child} still running 10 s after its parent ended ({how})")
+
+
+def test_campaign_figures_drawn_by_the_painter_are_the_same_bytes(tmp_path):
+    """A small campaign in a fresh process (the painter draws the band figures: checked)
+    and the same with MJFTC_FIGURE_PROCESS=0 (all drawn in the campaign's process)."""
+    code = """
+import sys
+from pathlib import Path
+from mjftc.report import campaign_figures as F, painter
+used, here = [], []
+start, png = painter.start, F._png
+painter.start = lambda: used.append(start()) or used[-1]
+F._png = lambda fig: here.append(1) or png(fig)  # the figures drawn in this process
+F.run_campaign_with_figures("paper", Path(sys.argv[1]), runs=40, seed=3, chunk=16)
+print(used[0] is not None, len(here))
+"""
+    a, b = tmp_path / "a", tmp_path / "b"
+    ra = subprocess.run([sys.executable, "-c", code, str(a)], capture_output=True, text=True,
+                        timeout=600)
+    rb = subprocess.run([sys.executable, "-c", code, str(b)], capture_output=True, text=True,
+                        timeout=600, env={**os.environ, "MJFTC_FIGURE_PROCESS": "0"})
+    assert ra.returncode == 0 and rb.returncode == 0, ra.stderr + rb.stderr
+    # with the painter, two of the four figures were drawn in the campaign's process
+    assert ra.stdout.split() == ["True", "2"], ra.stdout
+    assert rb.stdout.split() == ["False", "4"], rb.stdout
+    names = sorted(p.name for p in (a / "figures").glob("*.png"))
+    assert len(names) == 4
+    for n in names:
+        assert (a / "figures" / n).read_bytes() == (b / "figures" / n).read_bytes(), n
+
+
+def test_a_painter_that_dies_at_once_changes_nothing(tmp_path):
+    """The painter killed as soon as it is forked: the campaign makes its store and draws
+    every figure itself; the same store files and figures as with a working painter."""
+    code = """
+import sys
+from pathlib import Path
+from mjftc.report import campaign_figures as F, painter
+start = painter.start
+def dead():
+    p = start()
+    p._proc.kill()
+    p._proc.join()
+    return p
+if sys.argv[2] == "dead":
+    painter.start = dead
+F.run_campaign_with_figures("paper", Path(sys.argv[1]), runs=40, seed=3, chunk=16)
+"""
+    out = {}
+    for how in ("dead", "alive"):
+        out[how] = tmp_path / how
+        r = subprocess.run([sys.executable, "-c", code, str(out[how]), how],
+                           capture_output=True, text=True, timeout=600)
+        assert r.returncode == 0, r.stderr
+    a, b = out["dead"], out["alive"]
+    files = sorted(p.relative_to(a).as_posix() for p in a.rglob("*") if p.is_file())
+    assert files == sorted(p.relative_to(b).as_posix() for p in b.rglob("*") if p.is_file())
+    for f in files:
+        if f.endswith(".png") or "/c/" in f:  # figures and chunk files: the same bytes
+            assert (a / f).read_bytes() == (b / f).read_bytes(), f
+
+
+def test_a_store_the_painter_cannot_make_is_the_same_one_line_error(tmp_path):
+    """--out under a file: the painter's create_store fails; the campaign reports it as it
+    does when it makes the store itself (one line, exit 2, nothing written)."""
+    (tmp_path / "afile").write_text("")
+    out = tmp_path / "afile" / "mc"
+    got = []
+    for v in ("1", "0"):
+        r = subprocess.run([sys.executable, "-c", "from mjftc.cli import main; main()",
+                            "montecarlo", "paper", "--runs", "10", "--out", str(out)],
+                           capture_output=True, text=True, timeout=300,
+                           env={**os.environ, "MJFTC_FIGURE_PROCESS": v})
+        got.append((r.returncode, r.stderr))
+    assert got[0] == got[1] and got[0][0] == 2, got
+    assert len(got[0][1].strip().splitlines()) == 1 and "Traceback" not in got[0][1]
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["afile"]
