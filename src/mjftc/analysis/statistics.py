@@ -21,6 +21,10 @@ __all__ = ["describe", "transient_occupancy", "exact_error_moment", "Z95", "bino
 #: two-sided 95 % quantile of the standard normal distribution
 Z95 = 1.959963984540054
 
+#: from this many runs on, the percentile bands come from :mod:`.order_stats` (below, its
+#: gain is smaller than the cost of loading its compiled kernel)
+BANDS_MIN_RUNS = 1000
+
 
 def describe(v: np.ndarray) -> dict:
     """mean, std, 5/50/95 percentiles and the normal-approximation 95 % CI of the mean."""
@@ -40,15 +44,22 @@ def describe(v: np.ndarray) -> dict:
 
 def _percentile_bands(a: np.ndarray, overwrite: bool = False, axis: int = 0) -> np.ndarray:
     """(times, 3): the 5/50/95 % percentiles over runs (axis 0, or ``axis`` 1 for an array
-    of (times, runs)) of the finite values.
+    of (times, runs)) of the non-NaN values (NaN where every value is NaN).
 
-    One vectorised partition when there is no NaN (the usual case); numpy's per-column
-    nanpercentile otherwise (a diverged run is NaN after its divergence). Both use linear
-    interpolation, so they agree wherever both apply. ``overwrite``: the caller no longer
-    needs ``a``, which is partitioned in place (the same order statistics, so the same
-    bits; no copy of the block: 0.56 -> 0.2 s for three series of 10^4 runs x 599 times,
-    measured).
+    For a float64 array of at least :data:`BANDS_MIN_RUNS` runs, from :mod:`.order_stats`:
+    numpy's numbers bit for bit, several times faster (docs/PERFORMANCE.md), ``a`` left as
+    it is (that module imports numba: only when it is used). Otherwise numpy's: one
+    vectorised partition when every value is finite, numpy's per-row nanpercentile
+    otherwise (a diverged run is NaN after its divergence); both interpolate linearly, so
+    they agree wherever both apply. ``overwrite``: the caller no longer needs ``a``, which
+    numpy may partition in place (the same order statistics, so the same bits; no copy of
+    the block: 0.56 -> 0.2 s for three series of 10^4 runs x 599 times, measured).
     """
+    if (isinstance(a, np.ndarray) and a.ndim == 2 and a.dtype == np.float64 and a.size
+            and axis in (0, 1) and a.shape[axis] >= BANDS_MIN_RUNS):
+        from .order_stats import percentile_bands
+
+        return percentile_bands(a, axis)
     if np.isfinite(a).all():
         return np.percentile(a, [5, 50, 95], axis=axis, overwrite_input=overwrite).T
     with np.errstate(invalid="ignore"), warnings.catch_warnings():
