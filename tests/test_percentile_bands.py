@@ -159,6 +159,17 @@ def test_rows_done_again_when_the_sample_misleads():
     assert np.all(status & 4)
 
 
+def test_brackets_of_the_ranks_themselves():
+    """A sample of the whole row and no margin: the brackets are the order statistics
+    themselves, [x(kp), x(kn)], where (n - 1) q is not an integer, and [x(kp), x(kp)],
+    which misses kn, where it is (1001 runs: 50, 500, 950): those rows are done again."""
+    rng = np.random.default_rng(13)
+    for R, again in [(1001, True), (1002, False)]:
+        a = rng.standard_normal((3, R))
+        status = _check(a, sample=R, sigmas=-1e9)
+        assert np.all((status & 4) > 0) == again
+
+
 def test_forced_full_brackets():
     rng = np.random.default_rng(8)
     a = rng.standard_normal((6, 2500))

@@ -227,7 +227,7 @@ def _sample_brackets(row, q, ms, sigmas, samp, b1, b2, lo, hi):
     m = np.int64(0)
     for j in range(nq):
         c = q[j] * (ns - 1)
-        d = sigmas * math.sqrt(ns * q[j] * (1.0 - q[j])) + 2.0
+        d = max(sigmas * math.sqrt(ns * q[j] * (1.0 - q[j])) + 2.0, 0.0)  # lo <= hi
         il[j] = int(math.floor(c - d))
         ih[j] = int(math.ceil(c + d))
         if 0 <= il[j] < ns:
