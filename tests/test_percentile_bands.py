@@ -147,16 +147,17 @@ def test_zeros_of_both_signs_are_numpy_s():
 
 
 def test_rows_done_again_when_the_sample_misleads():
-    """A value placed exactly where the strided sample looks makes every bracket miss its
-    ranks: the row is done again with (-inf, inf), still exact."""
+    """Values far above the rest placed exactly where the sample looks make every bracket
+    miss its ranks: the row is done again with (-inf, inf), still exact."""
     R = 3001
     rng = np.random.default_rng(7)
     a = rng.standard_normal((4, R))
-    ms = min(ost._SAMPLE, R)
-    idx = np.minimum(((np.arange(ms) + 0.5) * (R / ms)).astype(int), R - 1)
-    a[:, idx] = 1e9
-    status = _check(a)
-    assert np.all(status & 4)
+    for sample in (1000, ost._sample_size(R)):  # single values, blocks of 8
+        pos = ost._sample_positions(R, sample)
+        b = a.copy()
+        b[:, pos] = 1e9 + np.arange(pos.size)
+        status = _check(b, sample=sample)
+        assert np.all(status & 4)
 
 
 def test_brackets_of_the_ranks_themselves():
@@ -248,5 +249,5 @@ def test_property_equal_to_numpy(data):
         seed = data.draw(st.integers(0, 2**32 - 1))
         a = np.random.default_rng(seed).standard_normal((T, R))
         a[:, data.draw(st.integers(0, R - 1))] = data.draw(values)
-    sample = data.draw(st.sampled_from([ost._SAMPLE, 16]))
+    sample = data.draw(st.sampled_from([None, 16, 100]))
     _check(a, sample=sample)

@@ -45,12 +45,22 @@ __all__ = ["PERCENTILES", "percentile_bands", "preload"]
 PERCENTILES = (5, 50, 95)
 _Q = np.true_divide(np.asarray(PERCENTILES), 100)
 
-#: sample size per row and the bracket's half-width in standard deviations of the sample
-#: rank (3.5: about 0.1 % of the rows are done again, measured on campaign data)
-_SAMPLE = 512
+#: the bracket's half-width in standard deviations of the sample rank (3.5: about 0.1 % of
+#: the rows are done again, measured on campaign data)
 _SIGMAS = 3.5
 
+
+def _sample_size(R: int) -> int:
+    """Values sampled from a row of R: about (1.5 R)^(2/3), where the cost of the sample
+    (about 10 ns a value) and that of the values inside the brackets it leaves (about
+    30 R / sqrt(sample) ns) balance; 608 for 10^4 runs."""
+    return int(min(R, max(64, round((1.5 * R) ** (2 / 3)))))
+
+
 _opts = dict(cache=True, nogil=True, error_model="numpy")
+
+#: ranges of at most this many values are settled by counting (_select_ranks)
+_SMALL = 8
 
 
 @numba.njit(**_opts)
@@ -119,7 +129,6 @@ def _select_ranks(src, hi, ranks, nr, vals, b1, b2):
     st[0, 4] = nr
     st[0, 5] = 0
     sp = 1
-    small = np.empty(24)
     while sp > 0:
         sp -= 1
         a = st[sp, 0]
@@ -130,16 +139,21 @@ def _select_ranks(src, hi, ranks, nr, vals, b1, b2):
         dep = st[sp, 5]
         s = src if w == 0 else (b1 if w == 1 else b2)
         n = b - a
-        if n <= 24:
+        if n <= _SMALL:
+            # the value of rank k is the x with #(< x) <= k < #(<= x): n^2 comparisons,
+            # no branch on the data (an insertion sort's mispredictions cost more)
             for i in range(n):
-                v = s[a + i]
-                j = i - 1
-                while j >= 0 and small[j] > v:
-                    small[j + 1] = small[j]
-                    j -= 1
-                small[j + 1] = v
-            for i in range(i0, i1):
-                vals[i] = small[ranks[i] - a]
+                x = s[a + i]
+                lt = 0
+                le = 0
+                for j in range(n):
+                    y = s[a + j]
+                    lt += y < x
+                    le += y <= x
+                for r in range(i0, i1):
+                    k = ranks[r] - a
+                    if lt <= k < le:
+                        vals[r] = x
             continue
         wd = 2 if w == 1 else 1
         d = b1 if wd == 1 else b2
@@ -209,15 +223,36 @@ def _ranks(n, q, kp, kn):
 
 
 @numba.njit(**_opts)
-def _sample_brackets(row, q, ms, sigmas, samp, b1, b2, lo, hi):
-    """lo[j], hi[j]: order statistics of a strided sample of ``ms`` values of the row, about
-    ``sigmas`` standard deviations of the sample rank below and above fraction q[j] of it
-    (-inf / inf past its ends, or when every sampled value is NaN)."""
-    R = row.size
+def _sample_positions(R, sample):
+    """Where a row of R values is sampled: blocks of 8 consecutive values (a cache line: a
+    strided sample of single values costs a miss each, measured 7 us a row for 512 values
+    against about 1 us) at the middles of equal parts of the row, ``sample`` values in all
+    (single values when the row is too short for the blocks)."""
+    ms = max(1, min(sample, R))
+    L = 8
+    nb = ms // L
+    if nb < 8 or nb * L * 4 > R:
+        L = 1
+        nb = ms
+    pos = np.empty(nb * L, np.int64)
+    step = R / nb
+    for b in range(nb):  # (no integer division: slow)
+        st = min(max(int((b + 0.5) * step) - L // 2, 0), R - L)
+        for i in range(L):
+            pos[b * L + i] = st + i
+    return pos
+
+
+@numba.njit(**_opts)
+def _sample_brackets(row, q, pos, sigmas, samp, b1, b2, lo, hi):
+    """lo[j], hi[j]: order statistics of the sample of the row at ``pos``, about ``sigmas``
+    standard deviations of the sample rank below and above fraction q[j] of it (-inf / inf
+    past its ends, or when every sampled value is NaN)."""
+    for j in range(pos.size):  # the loads first, independent of one another (misses)
+        samp[j] = row[pos[j]]
     ns = np.int64(0)  # (not a literal 0: numba would compile its callees for one)
-    step = R / ms
-    for j in range(ms):  # the middles of ms equal parts (no integer division: slow)
-        v = row[min(int((j + 0.5) * step), R - 1)]
+    for j in range(pos.size):  # then the NaN out
+        v = samp[j]
         samp[ns] = v
         ns += v == v
     nq = q.size
@@ -249,7 +284,7 @@ def _sample_brackets(row, q, ms, sigmas, samp, b1, b2, lo, hi):
 
 
 @numba.njit(**_opts)
-def _row_order_stats(row, q, ms, sigmas, samp, cand, b1, b2, res, full):
+def _row_order_stats(row, q, pos, sigmas, samp, cand, b1, b2, res, full):
     """The order statistics of ranks kp[j], kn[j] of the non-NaN values of ``row`` into
     res[2 j], res[2 j + 1] (three fractions q); returns (n non-NaN, status): 0 done, 1 all
     NaN, 2 left to numpy (a zero of a row with zeros of both signs at a selected rank), 3 a
@@ -262,7 +297,7 @@ def _row_order_stats(row, q, ms, sigmas, samp, cand, b1, b2, res, full):
             lo[j] = -np.inf
             hi[j] = np.inf
     else:
-        _sample_brackets(row, q, ms, sigmas, samp, b1, b2, lo, hi)
+        _sample_brackets(row, q, pos, sigmas, samp, b1, b2, lo, hi)
     # disjoint groups, in increasing order: the brackets sorted by lo, overlapping ones
     # merged; unused groups (NaN bounds) count nothing and hold nothing
     order = np.empty(3, np.int64)
@@ -374,16 +409,16 @@ def _order_stats(a, q, sample, sigmas, force_full, out, nn, status):
     (numpy's), plus 4 where the sample's brackets missed and the row was done again.
     ``force_full``: every row with the brackets (-inf, inf) (tests)."""
     T, R = a.shape
-    ms = max(1, min(sample, R))
-    samp = np.empty(ms)
+    pos = _sample_positions(R, sample)
+    samp = np.empty(pos.size)
     cand = np.empty(R + 1)
     b1 = np.empty(R + 1)
     b2 = np.empty(R + 1)
     for t in range(T):
-        n, s = _row_order_stats(a[t], q, ms, sigmas, samp, cand, b1, b2, out[t], force_full)
+        n, s = _row_order_stats(a[t], q, pos, sigmas, samp, cand, b1, b2, out[t], force_full)
         again = s == 3
         if again:
-            n, s = _row_order_stats(a[t], q, ms, sigmas, samp, cand, b1, b2, out[t], again)
+            n, s = _row_order_stats(a[t], q, pos, sigmas, samp, cand, b1, b2, out[t], again)
         nn[t] = n
         status[t] = s + (4 if again else 0)
 
@@ -413,11 +448,13 @@ def percentile_bands(a: np.ndarray, axis: int = 1) -> np.ndarray:
     return _bands(np.ascontiguousarray(a.T if axis == 0 else a))[0]
 
 
-def _bands(a: np.ndarray, force_full: bool = False, sample: int = _SAMPLE,
+def _bands(a: np.ndarray, force_full: bool = False, sample: int | None = None,
            sigmas: float = _SIGMAS) -> tuple[np.ndarray, np.ndarray]:
     """:func:`percentile_bands` of a C-ordered (times, runs) array, and the kernel's status
     of each row (:func:`_order_stats`: 4 added where a row was done again, 2 numpy's)."""
     T, R = a.shape
+    if sample is None:
+        sample = _sample_size(R)
     stats = np.empty((T, 6))
     n = np.empty(T, np.int64)
     status = np.zeros(T, np.int8)
