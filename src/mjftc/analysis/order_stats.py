@@ -45,9 +45,10 @@ __all__ = ["PERCENTILES", "percentile_bands", "preload"]
 PERCENTILES = (5, 50, 95)
 _Q = np.true_divide(np.asarray(PERCENTILES), 100)
 
-#: the bracket's half-width in standard deviations of the sample rank (3.5: about 0.1 % of
-#: the rows are done again, measured on campaign data)
-_SIGMAS = 3.5
+#: the bracket's half-width in standard deviations of the sample rank: 3 did one row in 1000
+#: again on the benchmark's series and the paper's campaign (none at 3.5, 9 at 2.5), 5-9 %
+#: less time than 3.5 (measured: benchmarks/bench_bands.py)
+_SIGMAS = 3.0
 
 
 def _sample_size(R: int) -> int:
@@ -247,7 +248,10 @@ def _sample_positions(R, sample):
 def _sample_brackets(row, q, pos, sigmas, samp, b1, b2, lo, hi):
     """lo[j], hi[j]: order statistics of the sample of the row at ``pos``, about ``sigmas``
     standard deviations of the sample rank below and above fraction q[j] of it (-inf / inf
-    past its ends, or when every sampled value is NaN)."""
+    past its ends, or when every sampled value is NaN). Returns the sample's value at the
+    fraction q[j] that it holds most often, if more than once, else NaN: a value many runs
+    share exactly (the runs of the paper that never leave their mode), which the row's
+    passes then count instead of copying (:func:`_row_order_stats`)."""
     for j in range(pos.size):  # the loads first, independent of one another (misses)
         samp[j] = row[pos[j]]
     ns = np.int64(0)  # (not a literal 0: numba would compile its callees for one)
@@ -258,18 +262,23 @@ def _sample_brackets(row, q, pos, sigmas, samp, b1, b2, lo, hi):
     nq = q.size
     il = np.empty(nq, np.int64)
     ih = np.empty(nq, np.int64)
-    rk = np.empty(2 * nq, np.int64)
+    ic = np.empty(nq, np.int64)
+    rk = np.empty(3 * nq, np.int64)
     m = np.int64(0)
     for j in range(nq):
         c = q[j] * (ns - 1)
         d = max(sigmas * math.sqrt(ns * q[j] * (1.0 - q[j])) + 2.0, 0.0)  # lo <= hi
         il[j] = int(math.floor(c - d))
         ih[j] = int(math.ceil(c + d))
+        ic[j] = min(max(int(round(c)), 0), ns - 1)
         if 0 <= il[j] < ns:
             rk[m] = il[j]
             m += 1
         if 0 <= ih[j] < ns:
             rk[m] = ih[j]
+            m += 1
+        if ns > 0:
+            rk[m] = ic[j]
             m += 1
     rs = np.empty(max(m, 1), np.int64)
     for i in range(m):
@@ -281,6 +290,17 @@ def _sample_brackets(row, q, pos, sigmas, samp, b1, b2, lo, hi):
     for j in range(nq):
         lo[j] = -np.inf if il[j] < 0 else rv[_index(rs, m, il[j])]
         hi[j] = np.inf if ih[j] >= ns else rv[_index(rs, m, ih[j])]
+    tie = np.nan
+    most = 1
+    for j in range(nq if ns > 0 else 0):
+        x = rv[_index(rs, m, ic[j])]
+        k = 0
+        for i in range(ns):
+            k += samp[i] == x
+        if k > most:
+            most = k
+            tie = x
+    return tie
 
 
 @numba.njit(**_opts)
@@ -292,12 +312,13 @@ def _row_order_stats(row, q, pos, sigmas, samp, cand, b1, b2, res, full):
     R = row.size
     lo = np.empty(3)
     hi = np.empty(3)
+    tie = np.nan
     if full:
         for j in range(3):
             lo[j] = -np.inf
             hi[j] = np.inf
     else:
-        _sample_brackets(row, q, pos, sigmas, samp, b1, b2, lo, hi)
+        tie = _sample_brackets(row, q, pos, sigmas, samp, b1, b2, lo, hi)
     # disjoint groups, in increasing order: the brackets sorted by lo, overlapping ones
     # merged; unused groups (NaN bounds) count nothing and hold nothing
     order = np.empty(3, np.int64)
@@ -323,11 +344,21 @@ def _row_order_stats(row, q, pos, sigmas, samp, cand, b1, b2, res, full):
             gh[G] = hi[j]
             G += 1
         grp[j] = G - 1
+    # the shared value, if it is inside a group (else none: NaN equals nothing)
+    tg = -1
+    for g in range(G):
+        if gl[g] <= tie <= gh[g]:
+            tg = g
+    if tg < 0:
+        tie = np.nan
     L0, L1, L2 = gl[0], gl[1], gl[2]
     H0, H1, H2 = gh[0], gh[1], gh[2]
-    # pass 1: NaN, values below each group and at most its top; the flag of each value
-    # (inside a group) kept for pass 2 in b1's bytes (free until the selection)
+    # pass 1: NaN, values below each group and at most its top, below the shared value and
+    # equal to it; the flag of each value (inside a group, not the shared value) kept for
+    # pass 2 in b1's bytes (free until the selection)
     fl = b1.view(np.uint8)
+    bt = 0
+    et = 0
     nan = 0
     c0 = 0
     c1 = 0
@@ -343,6 +374,10 @@ def _row_order_stats(row, q, pos, sigmas, samp, cand, b1, b2, res, full):
         y0 = v <= H0
         y1 = v <= H1
         y2 = v <= H2
+        xt = v < tie
+        yt = v == tie
+        bt += xt
+        et += yt
         nan += v != v
         c0 += x0
         c1 += x1
@@ -350,7 +385,7 @@ def _row_order_stats(row, q, pos, sigmas, samp, cand, b1, b2, res, full):
         e0 += y0
         e1 += y1
         e2 += y2
-        fl[i] = np.int8((y0 + y1 + y2) - (x0 + x1 + x2))
+        fl[i] = np.int8((y0 + y1 + y2) - (x0 + x1 + x2) - yt)
     n = R - nan
     if n == 0:
         return 0, 1
@@ -369,24 +404,39 @@ def _row_order_stats(row, q, pos, sigmas, samp, cand, b1, b2, res, full):
         cand[pc] = row[i]
         pc += np.uint64(fl[i])
     # in sorted order the groups follow one another: rank k of the row, in group g, is at
-    # k - below[g] + (the sizes of the groups before g)
+    # k - below[g] + (the sizes of the groups before g), less the shared values if k is
+    # above them; a rank among them is the shared value
     off = np.zeros(4, np.int64)
     for g in range(G):
-        off[g + 1] = off[g] + upto[g] - below[g]
+        off[g + 1] = off[g] + upto[g] - below[g] - (et if g == tg else 0)
     rk = np.empty(6, np.int64)
-    for j in range(3):
+    shared = np.zeros(6, np.bool_)
+    nr = np.int64(0)  # (not a literal: see _sample_brackets)
+    for i in range(6):
+        j = i >> 1
+        k = kp[j] if i % 2 == 0 else kn[j]
         g = grp[j]
-        rk[2 * j] = kp[j] - below[g] + off[g]
-        rk[2 * j + 1] = kn[j] - below[g] + off[g]
-    rs = np.empty(6, np.int64)
+        rk[i] = k - below[g] + off[g]
+        if g == tg and k >= bt:
+            if k < bt + et:
+                shared[i] = True
+            else:
+                rk[i] -= et
+        nr += not shared[i]
+    rs = np.empty(max(nr, 1), np.int64)
+    m = np.int64(0)
+    for i in range(6):
+        if not shared[i]:
+            rs[m] = rk[i]
+            m += 1
+    _sort_small(rs, nr)
+    rv = np.empty(max(nr, 1))
+    if nr:
+        _select_ranks(cand, np.int64(pc), rs, nr, rv, b1, b2)
     for j in range(6):
-        rs[j] = rk[j]
-    _sort_small(rs, rs.size)
-    rv = np.empty(6)
-    _select_ranks(cand, np.int64(pc), rs, rs.size, rv, b1, b2)
+        res[j] = tie if shared[j] else rv[_index(rs, nr, rk[j])]
     zero = False
     for j in range(6):
-        res[j] = rv[_index(rs, rs.size, rk[j])]
         zero |= res[j] == 0.0
     if zero:
         pos = 0

@@ -14,7 +14,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ..analysis.statistics import Z95
+from ..analysis.statistics import BANDS_MIN_RUNS, Z95
 from ..campaign import storage as st
 from ..campaign.runner import run_campaign
 from ..campaign.summary import beside_bands
@@ -27,9 +27,10 @@ def run_campaign_with_figures(scenario, out: Path, *,
                               progress: Callable[[int, int], None] | None = None,
                               **kw) -> dict:
     """:func:`~mjftc.campaign.runner.run_campaign` (same arguments), then
-    :func:`write_figures`; matplotlib is imported while the chunks run, and the two
-    figures that need no percentile band are drawn while the summary computes the bands
-    (:func:`mjftc.campaign.summary.beside_bands`), written after summary.json."""
+    :func:`write_figures`; the bands' kernel and matplotlib are loaded while the chunks
+    run (:func:`_preload`), and the two figures that need no percentile band are drawn
+    while the summary computes the bands (:func:`mjftc.campaign.summary.beside_bands`),
+    written after summary.json."""
     calls = []
 
     def cb(done, total):
@@ -39,7 +40,7 @@ def run_campaign_with_figures(scenario, out: Path, *,
         # they would take turns while the second core waits
         calls.append(done)
         if len(calls) == 2:
-            threading.Thread(target=_preload_plotting, name="mjftc-preload",
+            threading.Thread(target=_preload, args=(total,), name="mjftc-preload",
                              daemon=True).start()
         if progress is not None:
             progress(done, total)
@@ -69,6 +70,20 @@ def run_campaign_with_figures(scenario, out: Path, *,
                            "committed; free space and run it again with resume=True to draw "
                            "them") from None
     return summary
+
+
+def _preload(runs: int) -> None:
+    """What the end of a campaign of ``runs`` runs needs, loaded while its chunks run: the
+    compiled kernel of the percentile bands when they will use it (a cache load, about
+    0.05 s, or its first compile, about 9 s: docs/PERFORMANCE.md), then matplotlib."""
+    if runs >= BANDS_MIN_RUNS:
+        try:
+            from ..analysis.order_stats import preload
+
+            preload()
+        except Exception:  # noqa: BLE001 - the summary's own call compiles it or reports it
+            pass
+    _preload_plotting()
 
 
 def _preload_plotting() -> None:
