@@ -77,6 +77,24 @@ def test_heavy_ties_and_equal_values():
     assert np.all(_check(a) == 0)
 
 
+def test_a_shared_value_beside_and_on_the_ranks():
+    """Many runs sharing one value exactly (counted, not copied: the ranks above it move
+    down by their number), the shared block swept across the 5, 50 and 95 % ranks."""
+    rng = np.random.default_rng(14)
+    R = 4000
+    rows = []
+    for centre in np.linspace(0.02, 0.98, 25):
+        for size in (0.01, 0.04, 0.15):
+            x = np.sort(rng.standard_normal(R))
+            v = x[int(centre * (R - 1))]
+            k = int(size * R)
+            lo = max(0, int(centre * R) - k // 2)
+            x[lo:lo + k] = v  # still sorted: the block sits at its value's ranks
+            rows.append(rng.permutation(x))
+    status = _check(np.array(rows))
+    assert np.count_nonzero(status & 3) == 0
+
+
 def test_all_nan_and_partly_nan_rows():
     rng = np.random.default_rng(2)
     a = rng.standard_normal((12, 2000))
