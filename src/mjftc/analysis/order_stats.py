@@ -10,16 +10,22 @@ same values, so only how they are found changes.
 
 How a row's order statistics are found (:func:`_row_order_stats`, numba, no GIL):
 
-1. a strided sample of the row (a few hundred values, the runs are independent in index
-   order) gives, for each percentile, a bracket of values [lo, hi] that holds ranks kp and
-   kn with high probability (the sample's order statistics some standard deviations of
-   the sample rank either side of the target);
+1. a sample of the row (some hundreds of values in blocks of 8 spread over it: the runs are
+   independent in index order) gives, for each percentile, a bracket of values [lo, hi]
+   that holds ranks kp and kn with high probability (the sample's order statistics some
+   standard deviations of the sample rank either side of the target);
 2. one pass counts the values below each bracket and at most its top (branchless, so
    vectorised), which gives the exact rank of each bracket in the row; a bracket that does
    not hold its ranks is replaced by the whole range (-inf, inf) and the row done again
    (exactness never depends on the sample, only the speed does);
 3. a second pass copies the values inside the brackets (a few tenths of the row) in row
    order, and a selection (:func:`_select_ranks`) finds the ranks among them.
+
+A value the sample holds more than once at a target (many runs sharing it exactly: in the
+paper's campaign of 10^4 runs one value is 69 % of a row at t = 1 s, 34 % at 3 s, 16 % at
+5 s, measured; the runs still in their first mode, presumably) is counted in pass 1 instead
+of being copied: a rank among its copies is that value, and the ranks above it are found
+among the rest.
 
 What a selection cannot settle is left to numpy (status 2): a selected order statistic that
 is a zero of a row holding both +0.0 and -0.0 (equal values with different bits: which one
@@ -46,15 +52,15 @@ PERCENTILES = (5, 50, 95)
 _Q = np.true_divide(np.asarray(PERCENTILES), 100)
 
 #: the bracket's half-width in standard deviations of the sample rank: 3 did one row in 1000
-#: again on the benchmark's series and the paper's campaign (none at 3.5, 9 at 2.5), 5-9 %
-#: less time than 3.5 (measured: benchmarks/bench_bands.py)
+#: again on benchmarks/bench_bands.py's series and the paper's campaign (none at 3.5, 9 at
+#: 2.5) and took 5-9 % less time than 3.5 (measured)
 _SIGMAS = 3.0
 
 
 def _sample_size(R: int) -> int:
-    """Values sampled from a row of R: about (1.5 R)^(2/3), where the cost of the sample
-    (about 10 ns a value) and that of the values inside the brackets it leaves (about
-    30 R / sqrt(sample) ns) balance; 608 for 10^4 runs."""
+    """Values sampled from a row of R: about (1.5 R)^(2/3) (608 for 10^4 runs). The sample's
+    cost grows with its size, that of the values its brackets leave as R / sqrt(size); at
+    10^4 runs 0.7, 1 and 1.5 times this size cost within 3 % of one another (measured)."""
     return int(min(R, max(64, round((1.5 * R) ** (2 / 3)))))
 
 
@@ -528,8 +534,10 @@ _load_lock = threading.Lock()
 def preload() -> None:
     """Load the compiled kernel from numba's disk cache (compile it the first time), so
     that the first :func:`percentile_bands` does not wait for it. Idempotent and
-    thread-safe; meant for a thread started while a campaign's chunks run (a cache load
-    takes about ... s, a compile about ... s: docs/PERFORMANCE.md)."""
+    thread-safe; meant for a thread started while a campaign's chunks run
+    (:func:`mjftc.report.campaign_figures._preload`). Measured in a new process: a cache
+    load 0.02-0.04 s where numba is already set up (a campaign's kernel loaded), 0.45 s
+    where it is numba's first function; the compile about 7 s (docs/PERFORMANCE.md)."""
     if _loaded.is_set():
         return
     with _load_lock:
