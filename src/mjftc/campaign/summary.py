@@ -298,11 +298,12 @@ class Record:
 
     def time_pass(self, pool) -> dict:
         """What :func:`_time_pass` returns, for all the runs, but its "bands": a callable
-        that waits for them, computed meanwhile on ``pool`` (two threads: numpy's
-        partition releases the GIL, so the rest of the summary, the exact moment's 0.3 s
-        above all, runs beside them); the series are released."""
+        that waits for them, computed meanwhile on ``pool`` (two threads: the bands'
+        kernel, like numpy's partition, releases the GIL, so the rest of the summary, the
+        exact moment's 0.3 s above all, runs beside them); the series are released."""
         names = ["error_norm"] + [f"attitude.{a}" for a in self.lay.axes]
-        # partitioned in place: the same order statistics as _time_pass's (the same bits)
+        # the same order statistics as _time_pass's (the same bits; numpy's, below
+        # statistics.BANDS_MIN_RUNS runs, partitions the series in place)
         futs = [pool.submit(_percentile_bands, a, True, 1) for a in self._series]
         self._series = []
 
@@ -379,15 +380,15 @@ def _time_pass(grp, lay: st.CampaignLayout, sel: np.ndarray, n: int) -> dict:
         nocc[t0:t1] = (md >= 0).sum(axis=0)
         del md
         att = rows(np.asarray(grp["attitude"][:, t0:t1, :]))
-        # numpy's partition releases the GIL: two series at a time on two threads (1.09 s
-        # -> 0.61 s for four series of 10^4 runs x 1001 times, measured)
+        # the bands release the GIL: two series at a time on two threads (with numpy's
+        # partition 1.09 s -> 0.61 s for four series of 10^4 runs x 1001 times, measured)
         names = ["error_norm"] + [f"attitude.{a}" for a in lay.axes]
         series = [en] + [att[:, :, j] for j in range(len(lay.axes))]
         with ThreadPoolExecutor(2) as pool:
-            # each series copied to (times, runs), whose rows numpy partitions in place
-            # without its strided buffering: the same order statistics (the same bits),
-            # 15 % less CPU with the copy (0.197 -> 0.169 s for 10^4 runs x 599 times,
-            # measured)
+            # each series copied to (times, runs), the rows the bands' kernel reads (and
+            # numpy partitions in place without its strided buffering: the same order
+            # statistics, the same bits, 15 % less CPU with the copy, 0.197 -> 0.169 s for
+            # 10^4 runs x 599 times, measured)
             bands_of = lambda a: _percentile_bands(  # noqa: E731
                 np.ascontiguousarray(a.T), overwrite=True, axis=1)
             for name, b in zip(names, pool.map(bands_of, series), strict=True):

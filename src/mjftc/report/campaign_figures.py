@@ -49,7 +49,7 @@ def run_campaign_with_figures(scenario, out: Path, *,
 
     def beside(summary):
         # the two figures that need no percentile band, drawn while the bands are computed
-        # on two threads (their partition releases the GIL); written after summary.json
+        # on two threads (they release the GIL); written after summary.json
         try:
             t = np.asarray(summary["e2_t"]["t"])
             early["ise_histogram.png"] = _png(_ise_histogram(Path(out), summary))
