@@ -219,13 +219,15 @@ def test_axis_0_and_strided_input():
 
 def test_select_ranks_and_heapsort_against_numpy():
     rng = np.random.default_rng(11)
-    for n in [1, 5, 24, 25, 100, 1000]:
-        x = rng.standard_normal(n)
+    for n in [1, 5, 8, 9, 25, 100, 1000]:
+        x = rng.integers(-3, 4, n) * 0.5 if n == 100 else rng.standard_normal(n)
         ranks = np.unique(rng.integers(0, n, 5))
         vals = np.empty(ranks.size)
         b1, b2 = np.empty(n), np.empty(n)
-        ost._select_ranks(x, n, ranks, ranks.size, vals, b1, b2)
-        assert _same_bits(vals, np.sort(x)[ranks])
+        for depth in (48, 0):  # 0: every range heapsorted after one partition
+            vals[:] = np.nan
+            ost._select_ranks(x, n, ranks, ranks.size, vals, b1, b2, depth)
+            assert _same_bits(vals, np.sort(x)[ranks])
         y = x.copy()
         ost._heapsort(y, 0, n)
         assert _same_bits(y, np.sort(x))

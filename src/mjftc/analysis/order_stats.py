@@ -66,8 +66,10 @@ def _sample_size(R: int) -> int:
 
 _opts = dict(cache=True, nogil=True, error_model="numpy")
 
-#: ranges of at most this many values are settled by counting (_select_ranks)
+#: ranges of at most this many values are settled by counting (_select_ranks), and ranges
+#: partitioned this many times over are heapsorted
 _SMALL = 8
+_MAX_DEPTH = 48
 
 
 @numba.njit(**_opts)
@@ -118,16 +120,16 @@ def _index(x, n, v):
 
 
 @numba.njit(**_opts)
-def _select_ranks(src, hi, ranks, nr, vals, b1, b2):
+def _select_ranks(src, hi, ranks, nr, vals, b1, b2, max_depth):
     """vals[i] = the value at sorted position ranks[i] (i < nr, ascending) of src[:hi], src
     left as it is (callers pass no literal ints: numba would compile a version for each).
 
     Quickselect on all the ranks at once, out of place: each range is partitioned from one
     buffer into another (b1, b2: scratch at least hi long, used at the same positions) into
     < pivot from its start, > pivot from its end, the pivot's equals counted between; no
-    branch on the data and no load of a value just stored. A range of at most 24 values is
-    sorted by insertion; one still large after 48 partitions (pathological pivots) by numpy's
-    heapsort."""
+    branch on the data and no load of a value just stored. A range of at most _SMALL values
+    is settled by counting comparisons; one still to partition after ``max_depth``
+    partitions (pathological pivots: _MAX_DEPTH) is heapsorted."""
     st = np.empty((nr + 1, 6), np.int64)  # pending ranges: lo, hi, buffer, ranks i0:i1, depth
     st[0, 0] = 0
     st[0, 1] = hi
@@ -148,7 +150,7 @@ def _select_ranks(src, hi, ranks, nr, vals, b1, b2):
         n = b - a
         if n <= _SMALL:
             # the value of rank k is the x with #(< x) <= k < #(<= x): n^2 comparisons,
-            # no branch on the data (an insertion sort's mispredictions cost more)
+            # no branch on the data
             for i in range(n):
                 x = s[a + i]
                 lt = 0
@@ -164,7 +166,7 @@ def _select_ranks(src, hi, ranks, nr, vals, b1, b2):
             continue
         wd = 2 if w == 1 else 1
         d = b1 if wd == 1 else b2
-        if dep > 48:
+        if dep > max_depth:
             for i in range(a, b):  # (loops: numba's slice copies compile slowly)
                 d[i] = s[i]
             _heapsort(d, a, b)
@@ -292,7 +294,7 @@ def _sample_brackets(row, q, pos, sigmas, samp, b1, b2, lo, hi):
     _sort_small(rs, m)
     rv = np.empty(max(m, 1))
     if m:
-        _select_ranks(samp, ns, rs, m, rv, b1, b2)
+        _select_ranks(samp, ns, rs, m, rv, b1, b2, np.int64(_MAX_DEPTH))
     for j in range(nq):
         lo[j] = -np.inf if il[j] < 0 else rv[_index(rs, m, il[j])]
         hi[j] = np.inf if ih[j] >= ns else rv[_index(rs, m, ih[j])]
@@ -438,7 +440,7 @@ def _row_order_stats(row, q, pos, sigmas, samp, cand, b1, b2, res, full):
     _sort_small(rs, nr)
     rv = np.empty(max(nr, 1))
     if nr:
-        _select_ranks(cand, np.int64(pc), rs, nr, rv, b1, b2)
+        _select_ranks(cand, np.int64(pc), rs, nr, rv, b1, b2, np.int64(_MAX_DEPTH))
     for j in range(6):
         res[j] = tie if shared[j] else rv[_index(rs, nr, rk[j])]
     zero = False
