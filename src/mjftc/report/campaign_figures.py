@@ -15,7 +15,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ..analysis.statistics import Z95
+from ..analysis.statistics import BANDS_MIN_RUNS, Z95
 from ..campaign import storage as st
 from ..campaign.runner import run_campaign, store_maker
 from ..campaign.summary import beside_bands
@@ -28,11 +28,12 @@ def run_campaign_with_figures(scenario, out: Path, *,
                               progress: Callable[[int, int], None] | None = None,
                               **kw) -> dict:
     """:func:`~mjftc.campaign.runner.run_campaign` (same arguments), then
-    :func:`write_figures`; matplotlib is imported while the chunks run, the two figures
-    that need no percentile band are drawn while the summary computes the bands
-    (:func:`mjftc.campaign.summary.beside_bands`), and the two that need them by a second
-    process (:mod:`.painter`) while this one finishes the others and summary.json; all
-    are written after summary.json. The figures are the same bytes whoever draws them."""
+    :func:`write_figures`; the bands' kernel and matplotlib are loaded while the chunks
+    run (:func:`_preload`), the two figures that need no percentile band are drawn while
+    the summary computes the bands (:func:`mjftc.campaign.summary.beside_bands`), and the
+    two that need them by a second process (:mod:`.painter`) while this one finishes the
+    others and summary.json; all are written after summary.json. The figures are the
+    same bytes whoever draws them."""
     from . import painter as painting
 
     calls = []
@@ -77,7 +78,7 @@ def run_campaign_with_figures(scenario, out: Path, *,
             except OSError:  # the painter is gone: the band figures are drawn here
                 pass
         if len(calls) == 2:
-            threading.Thread(target=_preload_plotting, name="mjftc-preload",
+            threading.Thread(target=_preload, args=(total,), name="mjftc-preload",
                              daemon=True).start()
         if progress is not None:
             progress(done, total)
@@ -87,7 +88,7 @@ def run_campaign_with_figures(scenario, out: Path, *,
 
     def beside(summary):
         # the two figures that need no percentile band, drawn while the bands are computed
-        # on two threads (their partition releases the GIL); written after summary.json
+        # on two threads (they release the GIL); written after summary.json
         try:
             t = np.asarray(summary["e2_t"]["t"])
             early["ise_histogram.png"] = _png(_ise_histogram(Path(out), summary))
@@ -152,6 +153,20 @@ def _draw_band_figure(name: str, summary: dict, plant) -> bytes:
     if name == "attitude_bands.png":
         return _png(_attitude_bands(t, summary["bands"], n, plant))
     return _png(_error_bands(t, summary, n))
+
+
+def _preload(runs: int) -> None:
+    """What the end of a campaign of ``runs`` runs needs, loaded while its chunks run: the
+    compiled kernel of the percentile bands when they will use it (a cache load, about
+    0.05 s, or its first compile, about 9 s: docs/PERFORMANCE.md), then matplotlib."""
+    if runs >= BANDS_MIN_RUNS:
+        try:
+            from ..analysis.order_stats import preload
+
+            preload()
+        except Exception:  # noqa: BLE001 - the summary's own call compiles it or reports it
+            pass
+    _preload_plotting()
 
 
 def _preload_plotting() -> None:
