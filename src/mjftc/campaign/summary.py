@@ -44,9 +44,9 @@ _BESIDE_BANDS: contextvars.ContextVar = contextvars.ContextVar("mjftc_beside_ban
 def beside_bands(fn, then=None):
     """Within the block, a new campaign's summary (:class:`Record`) calls ``fn(summary)``,
     every key filled but "bands", while its percentile bands are computed on two threads:
-    what needs no band (figures) is done then, beside them. Every summary then calls
-    ``then(summary)``, if given, once the bands are in and before summary.json is written
-    (what needs them can start while it is written)."""
+    what needs no band (figures) is done then, beside them. Every summary calls
+    ``then(summary)``, if given, as soon as the bands are in (on another thread while
+    ``fn`` runs) and before summary.json is written: what needs them starts then."""
     token = _BESIDE_BANDS.set((fn, then))
     try:
         yield
@@ -128,16 +128,34 @@ def _assemble(grp, attrs: dict, led: st.Ledger, pb, sel: np.ndarray, n: int, t: 
         summary["flight_computer"] = _told(pb, grp, sel, n, lay, counts)
     beside, then = _BESIDE_BANDS.get()
     if callable(tp["bands"]):  # being computed on other threads
+        # filled (and ``then`` told) by a thread of its own as soon as they are in, while
+        # this one does what needs no band
+        got: list = []
+        filler = threading.Thread(target=_fill_bands, args=(summary, tp["bands"], then, got),
+                                  name="mjftc-bands", daemon=True)
+        filler.start()
         if beside is not None:
             beside(summary)
-        bands = tp["bands"]()
+        filler.join()
+        if got:
+            raise got[0]
     else:
-        bands = tp["bands"]
-    summary["bands"] = {"percentiles": [5, 50, 95], "units": {"attitude": "rad"},
-                        **{k_: v.tolist() for k_, v in bands.items()}}
-    if then is not None:
-        then(summary)
+        _fill_bands(summary, lambda: tp["bands"], then)
     return summary
+
+
+def _fill_bands(summary: dict, bands, then, errors: list | None = None) -> None:
+    """summary["bands"] from ``bands()`` (which may wait for them), then ``then(summary)``;
+    an exception is put in ``errors`` when given (a thread's), raised otherwise."""
+    try:
+        summary["bands"] = {"percentiles": [5, 50, 95], "units": {"attitude": "rad"},
+                            **{k_: v.tolist() for k_, v in bands().items()}}
+        if then is not None:
+            then(summary)
+    except BaseException as exc:
+        if errors is None:
+            raise
+        errors.append(exc)
 
 
 def _told(pb, grp, sel: np.ndarray, n: int, lay: st.CampaignLayout,

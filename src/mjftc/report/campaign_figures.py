@@ -98,16 +98,17 @@ def run_campaign_with_figures(scenario, out: Path, *,
             early.clear()
 
     def then(summary):
-        # the two band figures, by the painter while summary.json is written here (and
-        # the figures above drawn, when the bands came first)
+        # the two band figures, by the painter as soon as the bands are in (called on
+        # the summary's band thread), while this process draws the two above
         if painter is None:
             return
         part = {k: summary[k] for k in ("e2_t", "bands", "exact_second_moment",
                                         "runs_completed")}
         plant = _campaign_system(Path(out))
         try:
-            for name in _BAND_FIGURES:
-                later[name] = painter.submit(_draw_band_figure, name, part, plant)
+            # one job for both: the pipe holds one message while the painter draws (a
+            # second one, as large, waited for the first figure: 0.4 s, measured)
+            later["band figures"] = painter.submit(_draw_band_figures, part, plant)
         except OSError:  # the painter is gone: they are drawn here
             later.clear()
 
@@ -115,9 +116,9 @@ def run_campaign_with_figures(scenario, out: Path, *,
         with beside_bands(beside, then), (store_maker(make_store) if painter is not None
                                           else contextlib.nullcontext()):
             summary = run_campaign(scenario, out, progress=cb, **kw)
-        for name, job in later.items():
+        for job in later.values():
             try:
-                early[name] = painter.result(job, _PAINTER_TIMEOUT)
+                early.update(painter.result(job, _PAINTER_TIMEOUT))
             except Exception:  # noqa: BLE001 - drawn here instead (and any error reported)
                 pass
     finally:
@@ -135,9 +136,7 @@ def run_campaign_with_figures(scenario, out: Path, *,
     return summary
 
 
-#: the figures the painter draws (they need the bands), and how long their result is
-#: waited for before they are drawn here instead (s)
-_BAND_FIGURES = ("attitude_bands.png", "error_bands.png")
+#: how long the painter's results are waited for before they are made here instead (s)
 _PAINTER_TIMEOUT = 60.0
 
 
@@ -146,13 +145,12 @@ def _import_zarr() -> None:
     import zarr  # noqa: F401
 
 
-def _draw_band_figure(name: str, summary: dict, plant) -> bytes:
-    """The PNG of band figure ``name`` (in the painter process)."""
+def _draw_band_figures(summary: dict, plant) -> dict[str, bytes]:
+    """The PNGs of the two band figures (in the painter process)."""
     t = np.asarray(summary["e2_t"]["t"])
     n = summary["runs_completed"]
-    if name == "attitude_bands.png":
-        return _png(_attitude_bands(t, summary["bands"], n, plant))
-    return _png(_error_bands(t, summary, n))
+    return {"attitude_bands.png": _png(_attitude_bands(t, summary["bands"], n, plant)),
+            "error_bands.png": _png(_error_bands(t, summary, n))}
 
 
 def _preload(runs: int) -> None:
@@ -170,11 +168,28 @@ def _preload(runs: int) -> None:
 
 
 def _preload_plotting() -> None:
-    """Import matplotlib while the chunks run (the kernel leaves the GIL free), so the
-    figures at the end do not wait for it (about 0.3 s)."""
+    """Import matplotlib while the chunks run (the kernel leaves the GIL free), and draw
+    a small figure of the kinds the campaign draws (lines, a band, log and symlog axes,
+    a legend, text, PNG): a process's first figure pays for its fonts, text layout and
+    PNG encoder once (the painter's two band figures took 0.9 s instead of 0.5 s without
+    it, measured), then the figures at the end do not."""
     try:
         import matplotlib.backends.backend_agg  # noqa: F401 - what savefig(png) renders with
-        import matplotlib.figure  # noqa: F401
+        from matplotlib.figure import Figure
+
+        fig = Figure(figsize=(2, 2))
+        ax1, ax2 = fig.subplots(2, 1)
+        t = np.linspace(0.0, 1.0, 11)
+        ax1.fill_between(t, t, 2 * t, alpha=0.3, label="band")
+        ax1.plot(t, 1.5 * t, lw=1.2, label="median")
+        ax1.set_yscale("symlog", linthresh=1e-3)
+        ax1.legend(fontsize=8)
+        ax1.set_title("t")
+        ax2.plot(t, 1.0 + t, "k--")
+        ax2.set_yscale("log")
+        ax2.set_xlabel("time [s]")
+        fig.suptitle("warm")
+        _png(fig)
     except Exception:  # pragma: no cover - write_figures reports any real problem
         pass
 

@@ -90,6 +90,10 @@ class Painter:
                 self._proc.join(1.0)
 
 
+def _raise(exc: BaseException):
+    raise exc
+
+
 def _serve(jobs_r, jobs_w, res_r, res_w) -> None:  # pragma: no cover - in the child
     import signal
 
@@ -107,6 +111,8 @@ def _serve(jobs_r, jobs_w, res_r, res_w) -> None:  # pragma: no cover - in the c
             fn, args = jobs_r.recv()
         except (EOFError, OSError):
             return
+        except Exception as exc:  # noqa: BLE001 - a job that does not unpickle here
+            fn, args = _raise, (RuntimeError(f"the job did not unpickle: {exc}"),)
         try:
             out = (job, True, fn(*args))
         except Exception as exc:  # noqa: BLE001 - reported to the parent, which goes on
