@@ -99,9 +99,11 @@ import sys
 from pathlib import Path
 from mjftc.report import campaign_figures as F, painter
 used, here = [], []
-start, png = painter.start, F._png
+start, att, err = painter.start, F._attitude_bands, F._error_bands
 painter.start = lambda: used.append(start()) or used[-1]
-F._png = lambda fig: here.append(1) or png(fig)  # the figures drawn in this process
+# the band figures drawn in this process (the painter's calls are in its own copy)
+F._attitude_bands = lambda *a: here.append(1) or att(*a)
+F._error_bands = lambda *a: here.append(1) or err(*a)
 F.run_campaign_with_figures("paper", Path(sys.argv[1]), runs=40, seed=3, chunk=16)
 print(used[0] is not None, len(here))
 """
@@ -111,9 +113,9 @@ print(used[0] is not None, len(here))
     rb = subprocess.run([sys.executable, "-c", code, str(b)], capture_output=True, text=True,
                         timeout=600, env={**os.environ, "MJFTC_FIGURE_PROCESS": "0"})
     assert ra.returncode == 0 and rb.returncode == 0, ra.stderr + rb.stderr
-    # with the painter, two of the four figures were drawn in the campaign's process
-    assert ra.stdout.split() == ["True", "2"], ra.stdout
-    assert rb.stdout.split() == ["False", "4"], rb.stdout
+    # with the painter, neither band figure was drawn in the campaign's process
+    assert ra.stdout.split() == ["True", "0"], ra.stdout
+    assert rb.stdout.split() == ["False", "2"], rb.stdout
     names = sorted(p.name for p in (a / "figures").glob("*.png"))
     assert len(names) == 4
     for n in names:
@@ -147,8 +149,21 @@ F.run_campaign_with_figures("paper", Path(sys.argv[1]), runs=40, seed=3, chunk=1
     files = sorted(p.relative_to(a).as_posix() for p in a.rglob("*") if p.is_file())
     assert files == sorted(p.relative_to(b).as_posix() for p in b.rglob("*") if p.is_file())
     for f in files:
-        if f.endswith(".png") or "/c/" in f:  # figures and chunk files: the same bytes
+        if f.endswith(".png"):  # the figures: the same bytes
             assert (a / f).read_bytes() == (b / f).read_bytes(), f
+        elif "/c/" in f:  # chunk files: the same data (Blosc's threads may store the
+            # compressed blocks of a data chunk in another order: the same bytes decoded)
+            assert _decoded((a / f).read_bytes()) == _decoded((b / f).read_bytes()), f
+
+
+def _decoded(raw: bytes) -> bytes:
+    """A data chunk's bytes decoded (Blosc), a coordinate's (zarr's codecs) as they are."""
+    from numcodecs import Blosc
+
+    try:
+        return bytes(Blosc().decode(raw))
+    except RuntimeError:
+        return raw
 
 
 def test_a_store_the_painter_cannot_make_is_the_same_one_line_error(tmp_path):
