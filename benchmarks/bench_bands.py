@@ -27,18 +27,11 @@ import time
 from pathlib import Path
 
 import numpy as np
+from _host import cpu as cpu_model  # noqa: E402 - benchmarks/, run as a script
 
 Q = [5, 50, 95]
 
 
-def _cpu() -> str:
-    try:
-        for line in Path("/proc/cpuinfo").read_text().splitlines():
-            if line.startswith("model name"):
-                return line.split(":", 1)[1].strip()
-    except OSError:
-        pass
-    return "unknown"
 
 
 def _campaign_like(rng, T: int, R: int, base: np.ndarray, scale: float) -> np.ndarray:
@@ -117,7 +110,7 @@ def main() -> None:
     from mjftc.analysis import order_stats as ost
 
     ost.preload()
-    print(f"CPU {_cpu()}, {os.cpu_count()} cores; load average {os.getloadavg()[0]:.1f}; "
+    print(f"CPU {cpu_model()}, {os.cpu_count()} cores; load average {os.getloadavg()[0]:.1f}; "
           f"numpy {np.__version__}; (times, runs) = ({args.times}, {args.runs}); "
           f"medians of {args.repeats}")
     total = {"numpy": 0.0, "order_stats": 0.0}

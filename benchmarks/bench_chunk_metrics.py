@@ -13,22 +13,12 @@ from __future__ import annotations
 
 import argparse
 import os
-import platform
 import time
 
 os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 
 import numpy as np  # noqa: E402
-
-
-def _cpu() -> str:
-    try:
-        for line in open("/proc/cpuinfo"):
-            if line.startswith("model name"):
-                return line.split(":", 1)[1].strip()
-    except OSError:
-        pass
-    return platform.processor() or "unknown"
+from _host import cpu  # noqa: E402 - benchmarks/, run as a script
 
 
 def _same(a, b) -> bool:
@@ -63,7 +53,7 @@ def main() -> None:
         tn.append(t1 - t0)
         tk.append(t2 - t1)
     mn, mk = float(np.median(tn)), float(np.median(tk))
-    print(f"CPU: {_cpu()}; {a.runs} paper runs, {res.t.size} record samples")
+    print(f"CPU: {cpu()}; {a.runs} paper runs, {res.t.size} record samples")
     print(f"numpy batch_metrics      {mn * 1e3:7.2f} ms (range {min(tn) * 1e3:.2f}-"
           f"{max(tn) * 1e3:.2f})")
     print(f"compiled metrics pass    {mk * 1e3:7.2f} ms (range {min(tk) * 1e3:.2f}-"

@@ -18,7 +18,6 @@ from __future__ import annotations
 import argparse
 import json
 import os
-import platform
 import shutil
 import subprocess
 import sys
@@ -26,17 +25,11 @@ import tempfile
 import time
 from pathlib import Path
 
+from _host import cpu  # noqa: E402 - benchmarks/, run as a script
+
 BIN = Path(sys.executable).parent / "mjftc"
 
 
-def _cpu() -> str:
-    try:
-        for line in Path("/proc/cpuinfo").read_text().splitlines():
-            if line.startswith("model name"):
-                return line.split(":", 1)[1].strip()
-    except OSError:
-        pass
-    return platform.processor() or "unknown"
 
 
 def _timed(args: list[str]) -> float:
@@ -59,7 +52,7 @@ def main() -> None:
     total = a.points * a.runs
     sets = f"{a.key}={a.range}:{a.points}"
     env_note = {k: os.environ.get(k) for k in ("MJFTC_KERNEL_SPECIALIZE", "MJFTC_ENGINE")}
-    print(f"cpu: {_cpu()}, {os.cpu_count()} cores; load average {os.getloadavg()}; "
+    print(f"cpu: {cpu()}, {os.cpu_count()} cores; load average {os.getloadavg()}; "
           f"env {env_note}", flush=True)
     sweeps, camps = [], []
     with tempfile.TemporaryDirectory(prefix="mjftc-bench-sweep-") as tmp:
@@ -80,7 +73,7 @@ def main() -> None:
                 print(f"  {which:8s} repeat {i + 1}: {w:.2f} s", flush=True)
                 shutil.rmtree(out)
     med = lambda v: sorted(v)[len(v) // 2]  # noqa: E731
-    res = {"cpu": _cpu(), "cores": os.cpu_count(), "points": a.points, "runs": a.runs,
+    res = {"cpu": cpu(), "cores": os.cpu_count(), "points": a.points, "runs": a.runs,
            "set": sets, "sweep_wall_s": med(sweeps), "sweep_range_s": [min(sweeps), max(sweeps)],
            "campaign_runs": total, "campaign_wall_s": med(camps),
            "campaign_range_s": [min(camps), max(camps)],
