@@ -30,6 +30,18 @@ from numba import njit
 __all__ = ["applies", "kernel_batch_metrics", "warm"]
 
 
+@njit(inline="always", error_model="numpy")
+def _square(y2, late, q, acc, cnt, acc_late, cnt_late):  # pragma: no cover - compiled
+    """A squared sample into run q's sum and count, and into those of the late window when
+    the sample is in it; a NaN adds 0.0 and is not counted (branch-free selects)."""
+    ok = y2 == y2
+    acc[q] += y2 if ok else 0.0
+    cnt[q] += 1 if ok else 0
+    okl = ok & late
+    acc_late[q] += y2 if okl else 0.0
+    cnt_late[q] += 1 if okl else 0
+
+
 @njit(cache=True, nogil=True, error_model="numpy")
 def _record_metrics(x, xh, g, gh, u, t, ref, xd, band, late, k,
                     settle, final, zrms, zpeak, zaxis, ex, exrms, exlate, egn, egrms,
@@ -107,43 +119,22 @@ def _record_metrics(x, xh, g, gh, u, t, ref, xd, band, late, k,
         for q in range(R):
             e = math.sqrt(s[q])
             ex[j, q] = e
-            y2 = e * e
-            ok = y2 == y2
-            exrms[q] += y2 if ok else 0.0
-            c_ex[q] += 1 if ok else 0
-            okl = ok & lt
-            exlate[q] += y2 if okl else 0.0
-            c_exl[q] += 1 if okl else 0
+            _square(e * e, lt, q, exrms, c_ex, exlate, c_exl)
         # fault estimation error g - ghat, its norm; the fault itself
         for i in range(r):
+            a_ec, n_ec, a_ecl, n_ecl = egch[i], c_ec[i], egchlate[i], c_ecl[i]
+            a_g, n_g, a_gl, n_gl = gch[i], c_g[i], gchlate[i], c_gl[i]
             for q in range(R):
                 d = g[j, i, q] - gh[j, i, q]
                 y2 = d * d
                 s[q] = y2 if i == 0 else s[q] + y2
-                ok = y2 == y2
-                egch[i, q] += y2 if ok else 0.0
-                c_ec[i, q] += 1 if ok else 0
-                okl = ok & lt
-                egchlate[i, q] += y2 if okl else 0.0
-                c_ecl[i, q] += 1 if okl else 0
+                _square(y2, lt, q, a_ec, n_ec, a_ecl, n_ecl)
                 gv = g[j, i, q]
-                y2 = gv * gv
-                ok = y2 == y2
-                gch[i, q] += y2 if ok else 0.0
-                c_g[i, q] += 1 if ok else 0
-                okl = ok & lt
-                gchlate[i, q] += y2 if okl else 0.0
-                c_gl[i, q] += 1 if okl else 0
+                _square(gv * gv, lt, q, a_g, n_g, a_gl, n_gl)
         for q in range(R):
             e = math.sqrt(s[q])
             egn[j, q] = e
-            y2 = e * e
-            ok = y2 == y2
-            egrms[q] += y2 if ok else 0.0
-            c_eg[q] += 1 if ok else 0
-            okl = ok & lt
-            eglate[q] += y2 if okl else 0.0
-            c_egl[q] += 1 if okl else 0
+            _square(e * e, lt, q, egrms, c_eg, eglate, c_egl)
         # the input: RMS, peak |u|, and its total variation up to the first non-finite
         # sample (chattering)
         for q in range(R):
