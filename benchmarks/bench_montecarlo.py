@@ -6,7 +6,8 @@
 For each N: a full ``mjftc montecarlo`` campaign of the paper scenario (10 s at 1 kHz) in a
 fresh subprocess (wall time incl. process start-up, the numba cache load and the summary; its
 CPU seconds, user + system of the child),
-runs/s, trajectory-steps/s (N * 10^4 / wall) and the subprocess's peak RSS (ru_maxrss of
+runs/s, trajectory-steps/s (N * 10^4 / wall), the peak of the command's RSS and its painter
+process's summed (sampled every 50 ms) and the subprocess's peak RSS (ru_maxrss of
 the children). ``--big`` adds N = 10^5 (memory). Also the kernel alone (simulate_problem,
 in-process, warm) for N = 1024.
 
@@ -50,7 +51,8 @@ def campaign(N: int, workers: int, repeats: int = 1) -> dict:
             "cpu_s": cpus[len(cpus) // 2], "cpu_range_s": [cpus[0], cpus[-1]],
             "runs_per_s": N / med,
             "steps_per_s": N * 10_000 / med,
-            "peak_rss_MiB": max(r["peak_rss_MiB"] for r in runs)}
+            "peak_rss_MiB": max(r["peak_rss_MiB"] for r in runs),
+            "peak_rss_with_children_MiB": max(r["peak_rss_with_children_MiB"] for r in runs)}
 
 
 def phases(N: int = 10_000) -> dict:
@@ -119,17 +121,42 @@ def _campaign(N: int, workers: int) -> dict:
     ru0 = resource.getrusage(resource.RUSAGE_CHILDREN)
     before = ru0.ru_maxrss
     t0 = time.perf_counter()
-    r = subprocess.run(cmd, capture_output=True, text=True)
+    p = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    # the command and its painter process (mjftc.report.painter) together, sampled every
+    # 50 ms: what the machine must hold (ru_maxrss is the largest single process)
+    peak_sum = 0
+    while p.poll() is None:
+        peak_sum = max(peak_sum, _rss_kib(p.pid) + sum(_rss_kib(c) for c in _children(p.pid)))
+        time.sleep(0.05)
+    _, err = p.communicate()
     wall = time.perf_counter() - t0
     ru1 = resource.getrusage(resource.RUSAGE_CHILDREN)
     after = ru1.ru_maxrss
     cpu = ru1.ru_utime - ru0.ru_utime + ru1.ru_stime - ru0.ru_stime
-    if r.returncode:
-        raise SystemExit(r.stderr)
+    if p.returncode:
+        raise SystemExit(err)
     shutil.rmtree(out.parent, ignore_errors=True)
     steps = N * 10_000
     return {"N": N, "wall_s": wall, "cpu_s": cpu, "runs_per_s": N / wall,
-            "steps_per_s": steps / wall, "peak_rss_MiB": max(after, before) / 1024}
+            "steps_per_s": steps / wall, "peak_rss_MiB": max(after, before) / 1024,
+            "peak_rss_with_children_MiB": peak_sum / 1024}
+
+
+def _rss_kib(pid: int) -> int:
+    try:
+        for line in Path(f"/proc/{pid}/status").read_text().splitlines():
+            if line.startswith("VmRSS:"):
+                return int(line.split()[1])
+    except OSError:
+        pass
+    return 0
+
+
+def _children(pid: int) -> list[int]:
+    try:
+        return [int(c) for c in Path(f"/proc/{pid}/task/{pid}/children").read_text().split()]
+    except OSError:
+        return []
 
 
 def kernel_only(N: int = 1024, repeats: int = 3) -> dict:
@@ -200,14 +227,14 @@ def main():
     pc = python_control_per_path()
     ph = phases() if a.phases else None
     print("\n| N | wall [s] (median, range) | CPU [s] (median, range) | runs/s "
-          "| trajectory-steps/s | peak RSS [MiB] |")
-    print("|---|---|---|---|---|---|")
+          "| trajectory-steps/s | peak RSS [MiB] | with its painter [MiB] |")
+    print("|---|---|---|---|---|---|---|")
     for r in rows:
         lo, hi = r["wall_range_s"]
         clo, chi = r["cpu_range_s"]
         print(f"| {r['N']} | {r['wall_s']:.2f} ({lo:.2f}-{hi:.2f}) | {r['cpu_s']:.2f} "
               f"({clo:.2f}-{chi:.2f}) | {r['runs_per_s']:.1f} | {r['steps_per_s']:.3g} "
-              f"| {r['peak_rss_MiB']:.0f} |")
+              f"| {r['peak_rss_MiB']:.0f} | {r['peak_rss_with_children_MiB']:.0f} |")
     for ko in kos:
         print(f"\nkernel only (simulate_problem, N = {ko['N']}, warm): {ko['wall_s']:.2f} s, "
               f"{ko['steps_per_s']:.3g} steps/s")
