@@ -66,6 +66,19 @@ def _sample_size(R: int) -> int:
 
 _opts = dict(cache=True, nogil=True, error_model="numpy")
 
+
+@numba.njit(inline="always", error_model="numpy")
+def _push(st, sp, a, b, wd, i0, i1, dep):  # pragma: no cover - compiled
+    """A range left to select on the selection's stack ``st`` (its values d[a:b] in
+    buffer ``wd``, the ranks ranks[i0:i1] sought there, at depth ``dep``); the new top."""
+    st[sp, 0] = a
+    st[sp, 1] = b
+    st[sp, 2] = wd
+    st[sp, 3] = i0
+    st[sp, 4] = i1
+    st[sp, 5] = dep
+    return sp + 1
+
 #: ranges of at most this many values are settled by counting (_select_ranks), and ranges
 #: partitioned this many times over are heapsorted
 _SMALL = 8
@@ -197,24 +210,12 @@ def _select_ranks(src, hi, ranks, nr, vals, b1, b2, max_depth):
         while j < i1 and ranks[j] < le:
             j += 1
         if j > i0:
-            st[sp, 0] = a
-            st[sp, 1] = le
-            st[sp, 2] = wd
-            st[sp, 3] = i0
-            st[sp, 4] = j
-            st[sp, 5] = dep + 1
-            sp += 1
+            sp = _push(st, sp, a, le, wd, i0, j, dep + 1)
         while j < i1 and ranks[j] < gs:
             vals[j] = p
             j += 1
         if j < i1:
-            st[sp, 0] = gs
-            st[sp, 1] = b
-            st[sp, 2] = wd
-            st[sp, 3] = j
-            st[sp, 4] = i1
-            st[sp, 5] = dep + 1
-            sp += 1
+            sp = _push(st, sp, gs, b, wd, j, i1, dep + 1)
 
 
 @numba.njit(**_opts)
