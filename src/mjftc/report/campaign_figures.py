@@ -84,7 +84,7 @@ def run_campaign_with_figures(scenario, out: Path, *,
             progress(done, total)
 
     early: dict[str, bytes] = {}
-    later: dict = {}
+    later: list[int] = []  # the painter's job of the band figures, once submitted
 
     def beside(summary):
         # the two figures that need no percentile band, drawn while the bands are computed
@@ -108,7 +108,7 @@ def run_campaign_with_figures(scenario, out: Path, *,
         try:
             # one job for both: the pipe holds one message while the painter draws (a
             # second one, as large, waited for the first figure: 0.4 s, measured)
-            later["band figures"] = painter.submit(_draw_band_figures, part, plant)
+            later.append(painter.submit(_draw_band_figures, part, plant))
         except OSError:  # the painter is gone: they are drawn here
             later.clear()
 
@@ -116,7 +116,7 @@ def run_campaign_with_figures(scenario, out: Path, *,
         with beside_bands(beside, then), (store_maker(make_store) if painter is not None
                                           else contextlib.nullcontext()):
             summary = run_campaign(scenario, out, progress=cb, **kw)
-        for job in later.values():
+        for job in later:
             try:
                 early.update(painter.result(job, _PAINTER_TIMEOUT))
             except Exception:  # noqa: BLE001 - drawn here instead (and any error reported)
@@ -223,8 +223,8 @@ def _write_figures(out: Path, summary: dict, drawn: dict[str, bytes]) -> list[Pa
     fig_dir.mkdir(exist_ok=True)
     t = np.asarray(summary["e2_t"]["t"])
     n = summary["runs_completed"]
-    plant = _campaign_system(out)
-    figs = {"attitude_bands.png": lambda: _attitude_bands(t, summary["bands"], n, plant),
+    figs = {"attitude_bands.png": lambda: _attitude_bands(t, summary["bands"], n,
+                                                          _campaign_system(out)),
             "error_bands.png": lambda: _error_bands(t, summary, n),
             "ise_histogram.png": lambda: _ise_histogram(out, summary),
             "mode_occupancy.png": lambda: _mode_occupancy(t, summary["occupancy"], n)}
