@@ -27,7 +27,7 @@ import math
 import numpy as np
 from numba import njit
 
-__all__ = ["applies", "kernel_batch_metrics", "warm"]
+__all__ = ["applies", "kernel_batch_metrics"]
 
 
 @njit(inline="always", error_model="numpy")
@@ -244,13 +244,3 @@ def kernel_batch_metrics(res, keep: dict | None = None) -> dict:
         "chattering": chattering_metrics(res.t, res.u, tv=tv.T),
     }
 
-
-def warm() -> None:
-    """Load (or compile, once per machine) the compiled pass, e.g. on a thread while a
-    campaign starts."""
-    z3 = np.zeros((2, 1, 1))
-    z2 = np.zeros((1, 1))
-    z1 = np.zeros(1)
-    _record_metrics(z3, z3, z3, z3, z3, np.arange(2.0), z1, z1, 0.1,
-                    np.zeros(2, np.bool_), 1, z2, z2, z1, z1, z2, np.zeros((2, 1)), z1, z1,
-                    np.zeros((2, 1)), z1, z1, z2, z2, z2, z2, z2, z2, z2)
