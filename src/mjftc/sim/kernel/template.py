@@ -436,8 +436,11 @@ def run_kernel(
     nblocks = (R + LANES - 1) // LANES
     for b in prange(nblocks):
         # one call per block: the compiler's parallel passes see a small loop, and the
-        # block's code is compiled once as an ordinary function
+        # block's code is compiled once as an ordinary function. Once: numba types this
+        # loop twice, first as written (b an int64), then as the parallel region's body (b
+        # a uint64), and each type of b was a compile of the whole block (half of the
+        # kernel's compile time, docs/PERFORMANCE.md); as an int64 both find one.
         _block(
-            b,
+            np.int64(b),
             #@ARGS
         )

@@ -470,7 +470,8 @@ def run_kernel(
     R = x0.shape[1]
     nblocks = (R + LANES - 1) // LANES
     for b in prange(nblocks):
+        # b as an int64: one compile of the block, not one per type of b (template.py)
         _block(
-            b,
+            np.int64(b),
             #@ARGS
         )
