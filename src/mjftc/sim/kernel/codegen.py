@@ -239,8 +239,9 @@ def _write(path: Path, text: str) -> None:
 
 
 def kernel_for(st: Structure):
-    """The compiled kernel (numba dispatcher) for structure ``st``: written, imported and
-    compiled on first use, from numba's cache afterwards."""
+    """The kernel for structure ``st`` (``run_kernel``: its compiled ``_block``, a numba
+    dispatcher, over the blocks of runs): written, imported and compiled on first use, from
+    numba's cache afterwards."""
     key = st.key
     hit = _LOADED.get(key)
     if hit is not None:
@@ -273,7 +274,8 @@ def is_compiled(st: Structure) -> bool:
     try:
         if not (_path(st).exists() or _fallback(_path(st)).exists()):
             return False
-        k = kernel_for(st)
+        kernel_for(st)
+        k = sys.modules[f"mjftc_kernel_{st.key}"]._block  # the compiled part (run_blocks)
         return bool(k.signatures) or bool(k._cache._cache_file._load_index())
     except Exception:
         return False

@@ -5,7 +5,7 @@ problem by :mod:`mjftc.sim.kernel.codegen` (see there for the control interval i
 
 Layout: every array that varies per run has the run index last (``x[i, q]``), and every
 lane loop runs over the lanes of a block innermost, so LLVM vectorises across runs. Blocks
-of ``LANES`` runs go to threads with ``prange``. The fractional powers of the sliding-mode
+of ``LANES`` runs go to threads by :func:`run_blocks`. The fractional powers of the sliding-mode
 laws use :func:`_slog` / :func:`_sexp`, written in plain IEEE arithmetic (bit-level range
 reduction through a bitcast, then polynomials by explicit fused multiply-adds; about 1e-16
 relative error), because calls to the C library's ``exp``/``log`` cannot be vectorised here
@@ -16,6 +16,8 @@ thread count.
 """
 
 from __future__ import annotations
+
+import threading
 
 import numba
 from llvmlite import ir as llvm_ir
@@ -199,3 +201,44 @@ def _load_computer(q, md, C, K, Phi, Gu, Ge, A21, A22, F2, B2pinv,
     for i in range(B2pinv.shape[1]):
         for j in range(B2pinv.shape[2]):
             B2l[i, j, q] = B2pinv[md, i, j]
+
+
+def run_blocks(block, runs: int, args: tuple) -> None:
+    """``block(b, *args)`` for every block b of ``LANES`` of ``runs`` runs, on as many
+    threads as numba's thread count of the calling thread (``numba.get_num_threads()``:
+    ``NUMBA_NUM_THREADS``, ``numba.set_num_threads``; a campaign's chunk thread sets 1).
+
+    A Python loop, not a ``prange`` in a compiled function: numba compiled such a function's
+    parallel region as a second function that links the whole block in and optimises it
+    again (a third of the kernel's compile, docs/PERFORMANCE.md), and typed the loop twice,
+    which compiled the block twice (b an int64, then a uint64). Here ``b`` is a Python int,
+    one signature. A call costs microseconds against a block's milliseconds; the block
+    releases the GIL (``nogil``). Blocks write disjoint lanes of the outputs, so the result
+    does not depend on the threads or their order."""
+    nblocks = (runs + LANES - 1) // LANES
+    nt = min(numba.get_num_threads(), nblocks)
+    if nt <= 1:
+        for b in range(nblocks):
+            block(b, *args)
+        return
+    todo = iter(range(nblocks))  # shared: next() on it is atomic under the GIL
+    errors: list[BaseException] = []
+
+    def work():
+        try:
+            for b in todo:
+                if errors:
+                    return
+                block(b, *args)
+        except BaseException as exc:  # noqa: BLE001 - re-raised in the calling thread
+            errors.append(exc)
+
+    threads = [threading.Thread(target=work, name=f"mjftc-block-{i}", daemon=True)
+               for i in range(nt - 1)]
+    for th in threads:
+        th.start()
+    work()  # the calling thread takes blocks too
+    for th in threads:
+        th.join()
+    if errors:
+        raise errors[0]

@@ -58,7 +58,6 @@ import math
 
 import numba
 import numpy as np
-from numba import prange
 
 from mjftc.model.signals import STACK
 from mjftc.sim.kernel.draws import _delay_push, _imu_errors, _key
@@ -72,6 +71,7 @@ from mjftc.sim.kernel.lanes import (
     _load_plant,
     _opts,
     _spow,
+    run_blocks,
 )
 
 #@HEADER
@@ -428,19 +428,11 @@ def _block(
                     etah[i, q] = 0.0
 
 
-@numba.njit(parallel=True, **_opts)
 def run_kernel(
     #@PARAMS
 ):
-    R = x0.shape[1]
-    nblocks = (R + LANES - 1) // LANES
-    for b in prange(nblocks):
-        # one call per block: the compiler's parallel passes see a small loop, and the
-        # block's code is compiled once as an ordinary function. Once: numba types this
-        # loop twice, first as written (b an int64), then as the parallel region's body (b
-        # a uint64), and each type of b was a compile of the whole block (half of the
-        # kernel's compile time, docs/PERFORMANCE.md); as an int64 both find one.
-        _block(
-            np.int64(b),
-            #@ARGS
-        )
+    """Every block of the batch (:func:`mjftc.sim.kernel.lanes.run_blocks`: as many threads
+    as numba's thread count)."""
+    run_blocks(_block, x0.shape[1], (
+        #@ARGS
+    ))

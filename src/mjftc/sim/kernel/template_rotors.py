@@ -33,7 +33,6 @@ import math
 
 import numba
 import numpy as np
-from numba import prange
 
 from mjftc.model.signals import STACK
 from mjftc.sim.kernel.draws import _delay_push, _imu_errors
@@ -46,6 +45,7 @@ from mjftc.sim.kernel.lanes import (
     _opts,
     _slog,
     _spow,
+    run_blocks,
 )
 from mjftc.sim.kernel.rotor_helpers import _key, _load_true, _rhs_lane
 
@@ -463,15 +463,11 @@ def _block(
                     rx[i, q] = 0.0
 
 
-@numba.njit(parallel=True, **_opts)
 def run_kernel(
     #@PARAMS
 ):
-    R = x0.shape[1]
-    nblocks = (R + LANES - 1) // LANES
-    for b in prange(nblocks):
-        # b as an int64: one compile of the block, not one per type of b (template.py)
-        _block(
-            np.int64(b),
-            #@ARGS
-        )
+    """Every block of the batch (:func:`mjftc.sim.kernel.lanes.run_blocks`: as many threads
+    as numba's thread count)."""
+    run_blocks(_block, x0.shape[1], (
+        #@ARGS
+    ))
