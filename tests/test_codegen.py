@@ -63,5 +63,5 @@ def test_unwritable_cache_dir_falls_back_to_a_private_temporary_one(tmp_path, mo
     k = codegen.kernel_for(st)  # imported, not yet compiled (numba compiles on first call)
     assert not path.exists()
     assert codegen._fallback(path).exists()
-    assert k.py_func.__code__.co_filename == str(codegen._fallback(path))
+    assert k.__code__.co_filename == str(codegen._fallback(path))
     codegen._LOADED.pop(st.key, None)  # later tests load the kernel from the real cache
