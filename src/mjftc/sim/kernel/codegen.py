@@ -33,6 +33,7 @@ import numpy as np
 
 from . import sections as sec
 from .args import ARG_NAMES
+from .single_assign import single_assignment
 
 __all__ = ["Structure", "kernel_for", "kernel_source", "kernel_cache_dir", "is_compiled",
            "is_loaded"]
@@ -104,7 +105,9 @@ def _source_and_key(st: Structure) -> tuple[str, str]:
     the next simulation of the same problem finds it here)."""
     import numba
 
-    src = kernel_source(st)
+    # one name per assignment in the straight-line loops: the same code for the compiler's
+    # back end, a smaller SSA pass for its front end (single_assign.py)
+    src = single_assignment(kernel_source(st))
     h = hashlib.blake2b(digest_size=10)
     h.update(src.encode())
     h.update((Path(__file__).parent / "lanes.py").read_bytes())
