@@ -90,12 +90,15 @@ class Structure:
 
     @property
     def source(self) -> str:
-        return _source_and_key(self)[0]
+        """The kernel module's text: the generated code with one name per assignment in its
+        straight-line loops (single_assign.py; made only when the file is written)."""
+        return _renamed(self)
 
     @property
     def key(self) -> str:
-        """Hash of the generated source, the helper kernels and numba's version: a change to
-        any of them names new kernel files, so a stale compiled kernel is never loaded."""
+        """Hash of the generated source, the helper kernels, the renaming's code and numba's
+        version: a change to any of them names new kernel files, so a stale compiled kernel
+        is never loaded."""
         return _source_and_key(self)[1]
 
 
@@ -105,16 +108,25 @@ def _source_and_key(st: Structure) -> tuple[str, str]:
     the next simulation of the same problem finds it here)."""
     import numba
 
-    # one name per assignment in the straight-line loops: the same code for the compiler's
-    # back end, a smaller SSA pass for its front end (single_assign.py)
-    src = single_assignment(kernel_source(st))
+    src = kernel_source(st)
     h = hashlib.blake2b(digest_size=10)
     h.update(src.encode())
     h.update((Path(__file__).parent / "lanes.py").read_bytes())
+    # the file holds the source renamed by single_assign.py: its code is in the key, so a
+    # cached kernel needs no renaming (0.1 s a structure) to be found
+    h.update((Path(__file__).parent / "single_assign.py").read_bytes())
     for helper in _own_template(st)[1]:
         h.update((Path(__file__).parent / helper).read_bytes())
     h.update(numba.__version__.encode())
     return src, h.hexdigest()
+
+
+@functools.lru_cache(maxsize=16)
+def _renamed(st: Structure) -> str:
+    """The generated source with one name per assignment in the straight-line loops: the
+    same code for the compiler's back end, a smaller SSA pass for its front end (numba
+    rebuilds single assignment once per name defined more than once; single_assign.py)."""
+    return single_assignment(_source_and_key(st)[0])
 
 
 def _own_template(st: Structure) -> tuple[str | None, tuple[str, ...]]:
