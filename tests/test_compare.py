@@ -235,3 +235,35 @@ def test_fafe_zeta0_observer_is_designed_for_zeta_zero(paper):
     assert g["fafe-zeta0"].zeta == 0.0 and g["fafe-zeta0"].design["zeta_designed_for"] == 0.0
     assert g["conventional"].zeta == 0.0 and g["conventional"].design["zeta_designed_for"] == 1.0
     assert not np.allclose(g["fafe-zeta0"].L, g["conventional"].L)
+
+
+def test_variants_served_by_forked_workers_are_the_serial_bits(monkeypatch):
+    """A newcomer's first comparison runs on the numpy reference loop (the kernel still
+    compiling): the variants then go to one forked process per core. Same bits, every
+    recorded array, as one process running them in order."""
+    import os
+    import threading
+
+    from mjftc.analysis import comparison as cmp
+
+    if len(os.sched_getaffinity(0)) < 2 or threading.active_count() > 1:
+        pytest.skip("needs two cores and a single-threaded test process (fork)")
+    monkeypatch.setenv("MJFTC_ENGINE", "reference")
+    _, pb = prepare("paper", horizon=0.3)
+    _, pb2 = prepare("paper", horizon=0.3, controller="smc")
+    _, _, _, path = pb.draw_run(5, 0)
+    problems = [pb, pb2, pb]
+    assert cmp._served_workers(problems) == 2
+    forked = cmp._simulate_all(problems, 5, path)
+    monkeypatch.setenv("MJFTC_SERVE_PROCESSES", "0")
+    assert cmp._served_workers(problems) == 1
+    serial = cmp._simulate_all(problems, 5, path)
+    for a, b, p in zip(forked, serial, problems, strict=True):
+        assert a.problem is p and b.problem is p
+        for name in ("t", "x", "xhat", "g", "ghat", "u", "mode", "diverged", "div_step"):
+            assert np.array_equal(getattr(a, name), getattr(b, name)), name
+            assert getattr(a, name).tobytes() == getattr(b, name).tobytes(), name
+    assert not np.array_equal(forked[0].u, forked[1].u)  # two laws: two different runs
+    monkeypatch.setenv("MJFTC_ENGINE", "kernel")
+    monkeypatch.delenv("MJFTC_SERVE_PROCESSES")
+    assert cmp._served_workers(problems) == 1  # the kernel runs them here, in ms

@@ -181,7 +181,6 @@ def run_comparison(scenario: Scenario | str, observers: Sequence[str] = OBSERVER
     metrics (:func:`variant_metrics`).
     """
     from ..api import prepare, switch_law
-    from ..sim.engine import simulate_problem
 
     obs, ctl = _check_names(observers, controllers)
     base_sc, base_pb = prepare(scenario, seed=seed, horizon=horizon)
@@ -215,12 +214,71 @@ def run_comparison(scenario: Scenario | str, observers: Sequence[str] = OBSERVER
         _, pb = prepare(sc)
         built.append((label, o, c, sc, pb, how))
     out = []
-    for label, o, c, sc, pb, how in built:
-        res = simulate_problem(pb, seed=seed, paths=[path])
+    results = _simulate_all([b[4] for b in built], seed, path)
+    for (label, o, c, sc, _pb, how), res in zip(built, results, strict=True):
         v = Variant(label, o, c, sc, res, how)
         v.metrics = variant_metrics(res)
         out.append(v)
     return out
+
+
+_JOBS: tuple | None = None  # (problems, seed, path) of _simulate_all, for its forked workers
+
+
+def _served_workers(problems) -> int:
+    """How many processes run the variants: one per core when every variant is served by
+    the numpy reference loop (its structure's kernel not compiled yet: a newcomer's first
+    ``reproduce`` or ``compare``), on Linux, from a single-threaded process (fork), unless
+    ``MJFTC_SERVE_PROCESSES=0``; else 1 (the kernel runs a variant in milliseconds)."""
+    import os
+    import sys
+    import threading
+
+    from ..sim.engine import choose_engine
+
+    if (len(problems) < 2 or sys.platform != "linux" or threading.active_count() > 1
+            or os.environ.get("MJFTC_SERVE_PROCESSES", "1") in ("0", "")):
+        return 1
+    # decided here, before the fork, as simulate_problem decides (and starts the kernel's
+    # background compile once): the workers inherit the decision, so no variant mixes
+    if any(choose_engine(pb, 1) != "reference" for pb in problems):
+        return 1
+    return max(1, min(len(problems), len(os.sched_getaffinity(0))))
+
+
+def _simulate_one(i: int):
+    """Variant ``i`` of :data:`_JOBS` in a forked worker; its problem is put back by the
+    parent (not sent through the pipe)."""
+    import dataclasses
+
+    from ..sim.engine import simulate_problem
+
+    problems, seed, path = _JOBS
+    res = simulate_problem(problems[i], seed=seed, paths=[path])
+    return dataclasses.replace(res, problem=None)
+
+
+def _simulate_all(problems, seed: int, path) -> list:
+    """Each problem simulated on the one mode path ``path``: in order, by this process, or
+    by :func:`_served_workers` forked processes when the numpy reference loop serves them
+    (14 variants of the paper: about 1.8 s each on that loop; the results are the same
+    bits either way, tested)."""
+    import dataclasses
+    import multiprocessing
+
+    from ..sim.engine import simulate_problem
+
+    workers = _served_workers(problems)
+    if workers <= 1:
+        return [simulate_problem(pb, seed=seed, paths=[path]) for pb in problems]
+    global _JOBS
+    _JOBS = (problems, seed, path)
+    try:
+        with multiprocessing.get_context("fork").Pool(workers) as pool:
+            done = pool.map(_simulate_one, range(len(problems)), chunksize=1)
+    finally:
+        _JOBS = None
+    return [dataclasses.replace(r, problem=pb) for r, pb in zip(done, problems, strict=True)]
 
 
 def _none(x):

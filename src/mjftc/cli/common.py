@@ -106,7 +106,7 @@ def compile_notice(problem, runs: int | None = None):
                    f"runs it (agrees with the kernel to 1e-9) {bgc}", err=True)
     elif not _kernel_compiled(problem, campaign=runs is None):
         typer.echo("note: compiling the simulation kernel for this system's structure (once, "
-                   "two to three minutes on 2 cores; cached afterwards)", err=True)
+                   "about a minute on 2 cores; cached afterwards)", err=True)
     return engine
 
 

@@ -77,7 +77,7 @@ def _beyond_notice():
 
     if todo:
         typer.echo(f"note: --beyond runs Monte Carlo campaigns on the compiled kernel: "
-                   f"{len(todo)} structure(s) compile first (two to three minutes each, once per "
+                   f"{len(todo)} structure(s) compile first (about a minute each, once per "
                    f"machine{', side by side in the background' if side else ''}); "
                    "--no-beyond skips the study", err=True)
     return start
