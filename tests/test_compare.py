@@ -237,33 +237,46 @@ def test_fafe_zeta0_observer_is_designed_for_zeta_zero(paper):
     assert not np.allclose(g["fafe-zeta0"].L, g["conventional"].L)
 
 
-def test_variants_served_by_forked_workers_are_the_serial_bits(monkeypatch):
+_FORKED = """
+import os, threading
+import numpy as np
+from mjftc.analysis import comparison as cmp
+from mjftc.api import prepare
+
+assert threading.active_count() == 1
+os.environ["MJFTC_ENGINE"] = "reference"
+_, pb = prepare("paper", horizon=0.3)
+_, pb2 = prepare("paper", horizon=0.3, controller="smc")
+_, _, _, path = pb.draw_run(5, 0)
+problems = [pb, pb2, pb]
+assert cmp._served_workers(problems) == 2
+forked = cmp._simulate_all(problems, 5, path)
+os.environ["MJFTC_SERVE_PROCESSES"] = "0"
+assert cmp._served_workers(problems) == 1
+serial = cmp._simulate_all(problems, 5, path)
+for a, b, p in zip(forked, serial, problems, strict=True):
+    assert a.problem is p and b.problem is p
+    for name in ("t", "x", "xhat", "g", "ghat", "u", "mode", "diverged", "div_step"):
+        assert getattr(a, name).tobytes() == getattr(b, name).tobytes(), name
+assert not np.array_equal(forked[0].u, forked[1].u)  # two laws: two different runs
+os.environ["MJFTC_ENGINE"] = "kernel"
+del os.environ["MJFTC_SERVE_PROCESSES"]
+assert cmp._served_workers(problems) == 1  # the kernel runs them here, in ms
+print("ok")
+"""
+
+
+def test_variants_served_by_forked_workers_are_the_serial_bits():
     """A newcomer's first comparison runs on the numpy reference loop (the kernel still
     compiling): the variants then go to one forked process per core. Same bits, every
-    recorded array, as one process running them in order."""
+    recorded array, as one process running them in order. In a fresh process: the fork
+    needs a single-threaded one, which the suite's process is not."""
     import os
-    import threading
 
-    from mjftc.analysis import comparison as cmp
-
-    if len(os.sched_getaffinity(0)) < 2 or threading.active_count() > 1:
-        pytest.skip("needs two cores and a single-threaded test process (fork)")
-    monkeypatch.setenv("MJFTC_ENGINE", "reference")
-    _, pb = prepare("paper", horizon=0.3)
-    _, pb2 = prepare("paper", horizon=0.3, controller="smc")
-    _, _, _, path = pb.draw_run(5, 0)
-    problems = [pb, pb2, pb]
-    assert cmp._served_workers(problems) == 2
-    forked = cmp._simulate_all(problems, 5, path)
-    monkeypatch.setenv("MJFTC_SERVE_PROCESSES", "0")
-    assert cmp._served_workers(problems) == 1
-    serial = cmp._simulate_all(problems, 5, path)
-    for a, b, p in zip(forked, serial, problems, strict=True):
-        assert a.problem is p and b.problem is p
-        for name in ("t", "x", "xhat", "g", "ghat", "u", "mode", "diverged", "div_step"):
-            assert np.array_equal(getattr(a, name), getattr(b, name)), name
-            assert getattr(a, name).tobytes() == getattr(b, name).tobytes(), name
-    assert not np.array_equal(forked[0].u, forked[1].u)  # two laws: two different runs
-    monkeypatch.setenv("MJFTC_ENGINE", "kernel")
-    monkeypatch.delenv("MJFTC_SERVE_PROCESSES")
-    assert cmp._served_workers(problems) == 1  # the kernel runs them here, in ms
+    if len(os.sched_getaffinity(0)) < 2:
+        pytest.skip("needs two cores")
+    env = {k: v for k, v in os.environ.items()
+           if k not in ("MJFTC_ENGINE", "MJFTC_SERVE_PROCESSES")}
+    out = subprocess.run([sys.executable, "-c", _FORKED], capture_output=True, text=True,
+                         env=env, timeout=600)
+    assert out.returncode == 0 and out.stdout.strip() == "ok", out.stderr[-2000:]
