@@ -45,20 +45,19 @@ else:
     name = {"paper": "paper", "paper-spec": "paper", "rotors": "qdrone-rotors"}[case]
     mjftc.simulate(name, horizon=0.1, engine="kernel")
 cpu = time.process_time() - c0
-passes = {}
+passes, overloads = {}, {}
 for key in codegen._LOADED:
     mod = sys.modules[f"mjftc_kernel_{key}"]
-    for fn in ("_block", "run_kernel"):
-        d = getattr(mod, fn, None)
-        for sig in getattr(d, "signatures", ()) if fn == "_block" else ():
-            for pl in d.get_metadata(sig).get("pipeline_times", {}).values():
-                for p, v in pl.items():
-                    nm = p.split("_", 1)[-1]
-                    passes[nm] = passes.get(nm, 0.0) + v.run
-        n = len(getattr(d, "signatures", ()))
+    for sig in mod._block.signatures:
+        for pl in mod._block.get_metadata(sig).get("pipeline_times", {}).values():
+            for p, v in pl.items():
+                nm = p.split("_", 1)[-1]
+                passes[nm] = passes.get(nm, 0.0) + v.run
+    for fn in ("_block", "run_kernel"):  # run_kernel: compiled in the older trees only
+        n = len(getattr(getattr(mod, fn, None), "signatures", ()))
         if n:
-            passes[f"overloads of {fn}"] = n
-print(json.dumps({"cpu": cpu, "passes": passes}))
+            overloads[fn] = n
+print(json.dumps({"cpu": cpu, "passes": passes, "overloads": overloads}))
 """
 
 
@@ -89,16 +88,14 @@ def main() -> None:
         mine = _start(SRC, case)
         other = _start(a.against, case) if a.against else None
         r = _result(mine)
-        top = sorted(((v, k) for k, v in r["passes"].items() if not k.startswith("overloads")),
-                     reverse=True)[:5]
-        over = {k: v for k, v in r["passes"].items() if k.startswith("overloads")}
+        top = sorted(((v, k) for k, v in r["passes"].items()), reverse=True)[:5]
         line = f"{case:11s} this {r['cpu']:6.1f} CPU-s"
         if other is not None:
             o = _result(other)
             line += f"   other {o['cpu']:6.1f} CPU-s   ratio {r['cpu'] / o['cpu']:.2f}"
         print(line)
         print("            the block's passes (s, all its overloads): "
-              + ", ".join(f"{k} {v:.1f}" for v, k in top) + f"; {over}")
+              + ", ".join(f"{k} {v:.1f}" for v, k in top) + f"; overloads {r['overloads']}")
 
 
 if __name__ == "__main__":

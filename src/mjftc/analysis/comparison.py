@@ -243,7 +243,7 @@ def _served_workers(problems) -> int:
     # background compile once): the workers inherit the decision, so no variant mixes
     if any(choose_engine(pb, 1) != "reference" for pb in problems):
         return 1
-    return max(1, min(len(problems), len(os.sched_getaffinity(0))))
+    return min(len(problems), len(os.sched_getaffinity(0)))
 
 
 def _simulate_one(i: int):

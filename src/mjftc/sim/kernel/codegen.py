@@ -38,7 +38,7 @@ from .single_assign import single_assignment
 __all__ = ["Structure", "kernel_for", "kernel_source", "kernel_cache_dir", "is_compiled",
            "is_loaded"]
 
-_LOADED: dict = {}
+_LOADED: dict = {}  # key -> the imported kernel module of that structure
 
 
 def kernel_cache_dir() -> Path:
@@ -257,6 +257,11 @@ def kernel_for(st: Structure):
     """The kernel for structure ``st`` (``run_kernel``: its compiled ``_block``, a numba
     dispatcher, over the blocks of runs): written, imported and compiled on first use, from
     numba's cache afterwards."""
+    return _module(st).run_kernel
+
+
+def _module(st: Structure):
+    """The kernel module of ``st``, its file written and imported once per process."""
     key = st.key
     hit = _LOADED.get(key)
     if hit is not None:
@@ -274,8 +279,8 @@ def kernel_for(st: Structure):
     mod = importlib.util.module_from_spec(spec)
     sys.modules[name] = mod
     spec.loader.exec_module(mod)
-    _LOADED[key] = mod.run_kernel
-    return mod.run_kernel
+    _LOADED[key] = mod
+    return mod
 
 
 def is_loaded(st: Structure) -> bool:
@@ -289,8 +294,7 @@ def is_compiled(st: Structure) -> bool:
     try:
         if not (_path(st).exists() or _fallback(_path(st)).exists()):
             return False
-        kernel_for(st)
-        k = sys.modules[f"mjftc_kernel_{st.key}"]._block  # the compiled part (run_blocks)
+        k = _module(st)._block  # the compiled part (run_kernel is run_blocks over it)
         return bool(k.signatures) or bool(k._cache._cache_file._load_index())
     except Exception:
         return False
