@@ -146,6 +146,46 @@ def test_background_compile_process_runs_the_job_and_cleans_up(tmp_path, monkeyp
     assert not os.path.exists(job)
 
 
+_PROBE = ("import os; print(os.getpriority(os.PRIO_PROCESS, 0)); "
+          "print(os.getsid(0) == os.getpid()); ag = '/proc/self/autogroup'; "
+          "print(open(ag).read().strip() if os.path.exists(ag) else 'none')")
+
+
+@pytest.mark.skipif(sys.platform != "linux", reason="scheduling groups are Linux's")
+def test_background_compile_runs_at_the_lowest_priority_in_its_own_scheduling_group(
+        tmp_path, monkeypatch, paper):
+    """The options compile_in_background gives Popen, replayed on a probe that asks the
+    kernel: nice 19, a session of its own, and (with autogroups) that session's group at
+    nice 19 too. Nice alone does not lower a new session's group, which then took half the
+    cores from the user's foreground work."""
+    pb = build_problem(paper)
+    st = E.structure(pb)[0]
+    monkeypatch.setenv("MJFTC_BACKGROUND_COMPILE", "1")
+    monkeypatch.setattr(bg, "_STARTED", set())
+    monkeypatch.setattr(bg, "lock_path", lambda s: tmp_path / f".compiling-{s.key}")
+    calls = []
+
+    class FakePopen:
+        def __init__(self, cmd, **kw):
+            calls.append((cmd, kw))
+
+    monkeypatch.setattr(subprocess, "Popen", FakePopen)
+    assert bg.compile_in_background(pb, st)
+    monkeypatch.undo()
+    (cmd, kw), = calls
+    os.unlink(cmd[3])
+    kw = {k: v for k, v in kw.items() if k not in ("stdout", "stderr", "stdin")}
+    out = subprocess.run([sys.executable, "-c", _PROBE], capture_output=True, text=True,
+                         timeout=60, check=True, **kw)
+    prio, leader, group = out.stdout.splitlines()
+    assert int(prio) == 19
+    assert leader == "True"
+    mine = open("/proc/self/autogroup").read() if os.path.exists("/proc/self/autogroup") else None
+    if mine is not None and group != "none":
+        assert group.split()[0] != mine.split()[0]  # a group of its own
+        assert group.split()[-1] == "19", group
+
+
 def test_general_kernel_runs_value_edits_that_change_the_entry_pattern():
     """A value edit that makes B equal in both modes and zeroes part of A runs on the
     kernel compiled for the original values (same key) and matches the reference loop."""

@@ -10,8 +10,9 @@ kernel into the cache, so the next command (or the next call in this process) fi
 - The compiling process gets the problem pickled in a private temporary file, runs it
   once with ``engine="kernel"`` (which compiles and caches; the general kernel, or the
   specialised one a campaign asked for), and deletes the file.
-  It runs with one BLAS thread, at the lowest scheduling priority (``nice 19``) so the
-  user's foreground work keeps the cores, and never starts another background compile.
+  It runs with one BLAS thread, at the lowest scheduling priority (:func:`lowest_priority`:
+  ``nice 19``, and the same for its session's scheduling group on Linux) so the user's
+  foreground work keeps the cores, and never starts another background compile.
 - ``MJFTC_BACKGROUND_COMPILE=0`` turns it off (the test suite does: tests compile what they
   need in the foreground, and leave no process behind).
 """
@@ -26,7 +27,8 @@ import tempfile
 import time
 from pathlib import Path
 
-__all__ = ["compile_in_background", "background_enabled", "lock_path", "wait_for", "STALE_S"]
+__all__ = ["compile_in_background", "background_enabled", "lock_path", "lowest_priority",
+           "wait_for", "STALE_S"]
 
 #: a lock older than this (s) belongs to a compile that was killed
 STALE_S = 900.0
@@ -36,6 +38,26 @@ _IN_BACKGROUND = False
 
 def background_enabled() -> bool:
     return os.environ.get("MJFTC_BACKGROUND_COMPILE", "1") not in ("0", "")
+
+
+def lowest_priority() -> None:
+    """Lower the calling process to the lowest priority: ``nice 19``, and on Linux also its
+    session's scheduling group (``/proc/self/autogroup``, where the kernel has autogroups).
+
+    Why both: the compile runs in a session of its own (``start_new_session``, so a Ctrl-C
+    in the user's terminal does not kill it), and with autogroups (the default of most
+    distributions) each session is one scheduling entity weighted by the group's nice, not
+    the process's. ``nice 19`` alone then left the compile half the machine: with one
+    background compile beside a newcomer's ``reproduce`` the comparison's 14 simulations took
+    24.1 s instead of 14.7 s (docs/PERFORMANCE.md, twelfth session). Run in the child
+    after ``setsid`` (subprocess's ``preexec_fn`` runs after it); errors are ignored (no
+    autogroups: the process's nice is what counts)."""
+    os.nice(19)
+    try:
+        with open("/proc/self/autogroup", "w") as fh:
+            fh.write("19")
+    except OSError:
+        pass
 
 
 def lock_path(st) -> Path:
@@ -85,7 +107,7 @@ def compile_in_background(problem, st, *, force: bool = False):
             [sys.executable, "-m", "mjftc.sim.kernel.background", job],
             stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
             start_new_session=True, close_fds=True, env=env,
-            preexec_fn=lambda: os.nice(19))
+            preexec_fn=lowest_priority)
     except Exception:
         lock.unlink(missing_ok=True)
         return None
