@@ -13,9 +13,13 @@ behaviour before issue 16: a new structure compiles first).
    general kernel has one key for all. Wall time of ``mjftc simulate`` for each.
 2. A new structure from an empty kernel cache and an empty design cache (a fresh
    install): ``mjftc simulate`` of a 4-state matrices scenario and of ``paper``, and
-   ``mjftc reproduce``; ``auto`` (the default: the numpy reference loop serves the runs
-   while the kernel compiles in the background) against ``kernel`` (compile first). The
-   benchmark waits for each background compile to end before the next measurement.
+   ``mjftc reproduce --no-rotorpy`` (what the README's install, without the RotorPy extra,
+   runs); ``auto`` (the default: the numpy reference loop serves the runs while the kernel
+   compiles in the background) against ``kernel`` (compile first). For ``reproduce`` also
+   the time its paper's Section 4 is written (the line saying so: the issue's "at most
+   30 s"). The benchmark waits for each background compile to end before the next
+   measurement. ``--reproduce N`` runs only the ``reproduce`` case, N times, ``auto``
+   only, alternated with ``--against OTHER/src`` (another tree on PYTHONPATH) if given.
 3. Concurrency: two campaigns started at once on an empty cache (both must succeed with
    the same statistics); a campaign started right after a first ``simulate`` (it waits for
    that command's background compile).
@@ -122,6 +126,27 @@ def _run(args: list[str], env: dict) -> float:
     return wall
 
 
+def _run_until(args: list[str], env: dict, marker: str) -> tuple[float, float]:
+    """Wall time until a line of the command's output contains ``marker``, and in all."""
+    t0 = time.perf_counter()
+    p = subprocess.Popen([str(BIN), *args], env=env, stdout=subprocess.PIPE,
+                         stderr=subprocess.STDOUT, text=True)
+    at = float("nan")
+    lines = []
+    for line in p.stdout:
+        lines.append(line)
+        if marker in line and at != at:
+            at = time.perf_counter() - t0
+    code = p.wait()
+    wall = time.perf_counter() - t0
+    if code != 0:
+        raise SystemExit(f"{args}: exit {code}\n{''.join(lines[-20:])}")
+    return at, wall
+
+
+SECTION4 = "(the paper's Section 4)"
+
+
 def _wait_background(cache: Path, limit: float = 900.0) -> float:
     t0 = time.perf_counter()
     while any(cache.glob(".compiling-*")) and time.perf_counter() - t0 < limit:
@@ -169,7 +194,7 @@ def empty_cache() -> None:
     small.write_text(SMALL)
     cases = [("simulate 4-state matrices", ["simulate", str(small)]),
              ("simulate paper", ["simulate", "paper"]),
-             ("reproduce", ["reproduce"])]
+             ("reproduce", ["reproduce", "--no-rotorpy"])]
     for name, args in cases:
         for engine in ("auto", "kernel"):
             kc = Path(tempfile.mkdtemp(prefix="kc-", dir=tmp))
@@ -177,11 +202,43 @@ def empty_cache() -> None:
             env = dict(os.environ, MJFTC_ENGINE=engine, MJFTC_KERNEL_CACHE=str(kc),
                        MJFTC_CACHE=str(dc))
             out = tmp / f"out-{engine}-{len(list(tmp.iterdir()))}"
-            wall = _run([*args, "--out", str(out)], env)
+            if args[0] == "reproduce":
+                at, wall = _run_until([*args, "--out", str(out)], env, SECTION4)
+                sec4 = f", Section 4 written at {at:.1f} s"
+            else:
+                wall, sec4 = _run([*args, "--out", str(out)], env), ""
             bgw = _wait_background(kc)
             extra = (f" (then the background compile ran {bgw:.0f} s more)"
                      if engine == "auto" else "")
-            print(f"   {name:28s} {engine:6s} {wall:6.1f} s{extra}")
+            print(f"   {name:28s} {engine:6s} {wall:6.1f} s{sec4}{extra}")
+
+
+def reproduce_rounds(rounds: int, against: str | None) -> None:
+    """``mjftc reproduce --no-rotorpy`` from empty caches, ``rounds`` times, alternated with
+    the tree ``against`` (its ``src`` on PYTHONPATH): when Section 4 is written, and the
+    whole run. Each round waits for the background compiles it started."""
+    print(f"\n2'. reproduce --no-rotorpy from empty caches, {rounds} round(s), alternated")
+    tmp = Path(tempfile.mkdtemp(prefix="mjftc-bench-rep-"))
+    trees = [("this tree", str(ROOT / "src"))] + ([("against", against)] if against else [])
+    res: dict[str, list] = {name: [] for name, _ in trees}
+    for r in range(rounds):
+        for name, src in trees:
+            kc = Path(tempfile.mkdtemp(prefix="kc-", dir=tmp))
+            dc = Path(tempfile.mkdtemp(prefix="dc-", dir=tmp))
+            env = dict(os.environ, MJFTC_ENGINE="auto", MJFTC_KERNEL_CACHE=str(kc),
+                       MJFTC_CACHE=str(dc), PYTHONPATH=src)
+            at, wall = _run_until(["reproduce", "--no-rotorpy", "--out",
+                                   str(tmp / f"out-{r}-{len(res[name])}-{name[0]}")],
+                                  env, SECTION4)
+            _wait_background(kc)
+            res[name].append((at, wall))
+            print(f"   round {r + 1} {name:9s} ({src}): Section 4 at {at:5.1f} s, "
+                  f"all at {wall:5.1f} s", flush=True)
+    for name, v in res.items():
+        a = sorted(x for x, _ in v)
+        w = sorted(y for _, y in v)
+        print(f"   {name:9s} median: Section 4 at {a[len(a) // 2]:.1f} s, all at "
+              f"{w[len(w) // 2]:.1f} s")
 
 
 def concurrency() -> None:
@@ -220,12 +277,19 @@ def main() -> None:
     ap.add_argument("--repeats", type=int, default=3)
     ap.add_argument("--skip-empty", action="store_true")
     ap.add_argument("--skip-concurrency", action="store_true")
+    ap.add_argument("--reproduce", type=int, default=0, metavar="N",
+                    help="only the reproduce case, N rounds")
+    ap.add_argument("--against", default=None, metavar="OTHER/src",
+                    help="with --reproduce: alternate with this tree")
     a = ap.parse_args()
     import platform
 
     cpu = next((ln.split(":", 1)[1].strip() for ln in open("/proc/cpuinfo")
                 if ln.startswith("model name")), platform.processor())
     print(f"CPU: {cpu}, {os.cpu_count()} cores; load average {os.getloadavg()[0]:.1f}")
+    if a.reproduce:
+        reproduce_rounds(a.reproduce, a.against)
+        return
     value_edits(a.repeats)
     if not a.skip_empty:
         empty_cache()
