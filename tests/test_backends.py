@@ -146,18 +146,29 @@ def test_background_compile_process_runs_the_job_and_cleans_up(tmp_path, monkeyp
     assert not os.path.exists(job)
 
 
-_PROBE = ("import os; print(os.getpriority(os.PRIO_PROCESS, 0)); "
-          "print(os.getsid(0) == os.getpid()); ag = '/proc/self/autogroup'; "
-          "print(open(ag).read().strip() if os.path.exists(ag) else 'none')")
+# the compiling process's own entry point, on a job that does not exist (it fails at once,
+# after lowering its priority), then what the kernel says of that process
+_PROBE = """
+import os, runpy, sys
+sys.argv = ["background", "/nonexistent/job.pkl"]
+try:
+    runpy.run_module("mjftc.sim.kernel.background", run_name="__main__")
+except BaseException:
+    pass
+print(os.getpriority(os.PRIO_PROCESS, 0))
+print(os.getsid(0) == os.getpid())
+ag = "/proc/self/autogroup"
+print(open(ag).read().strip() if os.path.exists(ag) else "none")
+"""
 
 
 @pytest.mark.skipif(sys.platform != "linux", reason="scheduling groups are Linux's")
 def test_background_compile_runs_at_the_lowest_priority_in_its_own_scheduling_group(
         tmp_path, monkeypatch, paper):
-    """The options compile_in_background gives Popen, replayed on a probe that asks the
-    kernel: nice 19, a session of its own, and (with autogroups) that session's group at
-    nice 19 too. Nice alone does not lower a new session's group, which then took half the
-    cores from the user's foreground work."""
+    """The compiling process started as compile_in_background starts it (its Popen options,
+    replayed on a probe that runs the process's entry point): nice 19, a session of its own,
+    and (with autogroups) that session's group at nice 19 too. Nice alone does not lower a
+    new session's group, which then took half the cores from the user's foreground work."""
     pb = build_problem(paper)
     st = E.structure(pb)[0]
     monkeypatch.setenv("MJFTC_BACKGROUND_COMPILE", "1")
@@ -175,7 +186,7 @@ def test_background_compile_runs_at_the_lowest_priority_in_its_own_scheduling_gr
     (cmd, kw), = calls
     os.unlink(cmd[3])
     kw = {k: v for k, v in kw.items() if k not in ("stdout", "stderr", "stdin")}
-    out = subprocess.run([sys.executable, "-c", _PROBE], capture_output=True, text=True,
+    out = subprocess.run([cmd[0], "-c", _PROBE], capture_output=True, text=True,
                          timeout=60, check=True, **kw)
     prio, leader, group = out.stdout.splitlines()
     assert int(prio) == 19
@@ -184,6 +195,19 @@ def test_background_compile_runs_at_the_lowest_priority_in_its_own_scheduling_gr
     if mine is not None and group != "none":
         assert group.split()[0] != mine.split()[0]  # a group of its own
         assert group.split()[-1] == "19", group
+
+
+@pytest.mark.skipif(not os.path.exists("/proc/self/autogroup"), reason="no autogroups")
+def test_the_compiling_process_leaves_its_callers_scheduling_group_alone():
+    """Run in the caller's session (as the suite's own tests run its entry point), the
+    process lowers only itself: the group it shares with the caller keeps its nice."""
+    before = open("/proc/self/autogroup").read().split()
+    out = subprocess.run([sys.executable, "-c", _PROBE], capture_output=True, text=True,
+                         timeout=60, check=True)
+    prio, leader, group = out.stdout.splitlines()
+    assert int(prio) == 19 and leader == "False"
+    assert group.split() == before
+    assert open("/proc/self/autogroup").read().split() == before
 
 
 def test_general_kernel_runs_value_edits_that_change_the_entry_pattern():

@@ -10,7 +10,7 @@ kernel into the cache, so the next command (or the next call in this process) fi
 - The compiling process gets the problem pickled in a private temporary file, runs it
   once with ``engine="kernel"`` (which compiles and caches; the general kernel, or the
   specialised one a campaign asked for), and deletes the file.
-  It runs with one BLAS thread, at the lowest scheduling priority (:func:`lowest_priority`:
+  It runs with one BLAS thread, at the lowest scheduling priority (:func:`lowest_priority`,
   ``nice 19``, and the same for its session's scheduling group on Linux) so the user's
   foreground work keeps the cores, and never starts another background compile.
 - ``MJFTC_BACKGROUND_COMPILE=0`` turns it off (the test suite does: tests compile what they
@@ -49,10 +49,15 @@ def lowest_priority() -> None:
     distributions) each session is one scheduling entity weighted by the group's nice, not
     the process's. ``nice 19`` alone then left the compile half the machine: with one
     background compile beside a newcomer's ``reproduce`` the comparison's 14 simulations took
-    24.1 s instead of 14.7 s (docs/PERFORMANCE.md, twelfth session). Run in the child
-    after ``setsid`` (subprocess's ``preexec_fn`` runs after it); errors are ignored (no
-    autogroups: the process's nice is what counts)."""
+    24.1 s instead of 14.7 s (docs/PERFORMANCE.md, twelfth session). The compiling process
+    calls it first thing (:func:`_main`), in its new session; not a ``preexec_fn``, which is
+    unsafe when the parent has threads (a campaign's, when it starts the specialised
+    kernel's compile). Only a session leader touches its group: run in the caller's session
+    (a test that runs the process's entry point directly) it would lower the caller's whole
+    session. Errors are ignored (no autogroups: the process's nice is what counts)."""
     os.nice(19)
+    if os.getsid(0) != os.getpid():
+        return  # not its own session: the group is the caller's, left alone
     try:
         with open("/proc/self/autogroup", "w") as fh:
             fh.write("19")
@@ -106,8 +111,7 @@ def compile_in_background(problem, st, *, force: bool = False):
         return subprocess.Popen(
             [sys.executable, "-m", "mjftc.sim.kernel.background", job],
             stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
-            start_new_session=True, close_fds=True, env=env,
-            preexec_fn=lowest_priority)
+            start_new_session=True, close_fds=True, env=env)
     except Exception:
         lock.unlink(missing_ok=True)
         return None
@@ -136,6 +140,7 @@ def _main(job: str) -> int:
     """The background process: compile the pickled problem's kernel, then clean up."""
     global _IN_BACKGROUND
     _IN_BACKGROUND = True
+    lowest_priority()
     lock = None
     try:
         with open(job, "rb") as fh:
