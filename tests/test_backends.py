@@ -103,10 +103,9 @@ def test_background_lock_is_exclusive_and_a_stale_one_is_taken_over(tmp_path):
     assert bg._take_lock(lock)  # its process was killed
 
 
-def test_background_compile_process_runs_the_job_and_cleans_up(tmp_path, monkeypatch, paper):
-    """The detached process: its job file holds the problem; run for real on a structure
-    the suite has compiled (so it loads rather than compiles), it exits 0 and removes the
-    job and the lock. compile_in_background starts it once per structure."""
+def _capture_popen(tmp_path, monkeypatch, paper):
+    """compile_in_background of the paper's structure with Popen replaced by a recorder:
+    (problem, structure, the recorded (cmd, kwargs) calls)."""
     pb = build_problem(paper)
     st = E.structure(pb)[0]
     monkeypatch.setenv("MJFTC_BACKGROUND_COMPILE", "1")
@@ -120,6 +119,14 @@ def test_background_compile_process_runs_the_job_and_cleans_up(tmp_path, monkeyp
 
     monkeypatch.setattr(subprocess, "Popen", FakePopen)
     assert bg.compile_in_background(pb, st)
+    return pb, st, calls
+
+
+def test_background_compile_process_runs_the_job_and_cleans_up(tmp_path, monkeypatch, paper):
+    """The detached process: its job file holds the problem; run for real on a structure
+    the suite has compiled (so it loads rather than compiles), it exits 0 and removes the
+    job and the lock. compile_in_background starts it once per structure."""
+    pb, st, calls = _capture_popen(tmp_path, monkeypatch, paper)
     assert not bg.compile_in_background(pb, st)  # once per structure and process
     (cmd, kw), = calls
     assert cmd[:3] == [sys.executable, "-m", "mjftc.sim.kernel.background"]
@@ -169,19 +176,7 @@ def test_background_compile_runs_at_the_lowest_priority_in_its_own_scheduling_gr
     replayed on a probe that runs the process's entry point): nice 19, a session of its own,
     and (with autogroups) that session's group at nice 19 too. Nice alone does not lower a
     new session's group, which then took half the cores from the user's foreground work."""
-    pb = build_problem(paper)
-    st = E.structure(pb)[0]
-    monkeypatch.setenv("MJFTC_BACKGROUND_COMPILE", "1")
-    monkeypatch.setattr(bg, "_STARTED", set())
-    monkeypatch.setattr(bg, "lock_path", lambda s: tmp_path / f".compiling-{s.key}")
-    calls = []
-
-    class FakePopen:
-        def __init__(self, cmd, **kw):
-            calls.append((cmd, kw))
-
-    monkeypatch.setattr(subprocess, "Popen", FakePopen)
-    assert bg.compile_in_background(pb, st)
+    pb, st, calls = _capture_popen(tmp_path, monkeypatch, paper)
     monkeypatch.undo()
     (cmd, kw), = calls
     os.unlink(cmd[3])
