@@ -30,7 +30,9 @@ Medians of ``--repeats`` (the empty-cache part once per engine: each costs a com
 from __future__ import annotations
 
 import argparse
+import math
 import os
+import statistics
 import subprocess
 import sys
 import tempfile
@@ -131,11 +133,11 @@ def _run_until(args: list[str], env: dict, marker: str) -> tuple[float, float]:
     t0 = time.perf_counter()
     p = subprocess.Popen([str(BIN), *args], env=env, stdout=subprocess.PIPE,
                          stderr=subprocess.STDOUT, text=True)
-    at = float("nan")
+    at = float("nan")  # the marker never printed
     lines = []
     for line in p.stdout:
         lines.append(line)
-        if marker in line and at != at:
+        if marker in line and math.isnan(at):
             at = time.perf_counter() - t0
     code = p.wait()
     wall = time.perf_counter() - t0
@@ -235,10 +237,8 @@ def reproduce_rounds(rounds: int, against: str | None) -> None:
             print(f"   round {r + 1} {name:9s} ({src}): Section 4 at {at:5.1f} s, "
                   f"all at {wall:5.1f} s", flush=True)
     for name, v in res.items():
-        a = sorted(x for x, _ in v)
-        w = sorted(y for _, y in v)
-        print(f"   {name:9s} median: Section 4 at {a[len(a) // 2]:.1f} s, all at "
-              f"{w[len(w) // 2]:.1f} s")
+        print(f"   {name:9s} median: Section 4 at {statistics.median(x for x, _ in v):.1f} s, "
+              f"all at {statistics.median(y for _, y in v):.1f} s")
 
 
 def concurrency() -> None:
