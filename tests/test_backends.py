@@ -155,6 +155,14 @@ def test_background_compile_process_runs_the_job_and_cleans_up(tmp_path, monkeyp
 
 # the compiling process's own entry point, on a job that does not exist (it fails at once,
 # after lowering its priority), then what the kernel says of that process
+def _autogroup() -> str:
+    """This process's autogroup line ("/autogroup-540 nice 0"), or "" where there is none."""
+    try:
+        return open("/proc/self/autogroup").read().strip()
+    except OSError:
+        return ""
+
+
 _PROBE = """
 import os, runpy, sys
 sys.argv = ["background", "/nonexistent/job.pkl"]
@@ -186,13 +194,16 @@ def test_background_compile_runs_at_the_lowest_priority_in_its_own_scheduling_gr
     prio, leader, group = out.stdout.splitlines()
     assert int(prio) == 19
     assert leader == "True"
-    mine = open("/proc/self/autogroup").read() if os.path.exists("/proc/self/autogroup") else None
-    if mine is not None and group != "none":
+    mine = _autogroup()
+    # The file exists but reads empty where the kernel has autogroups off or the process is
+    # in a task group that is not an autogroup (a container's cgroup, as on CI): nothing to
+    # compare there, the process's nice is what counts.
+    if mine and group not in ("none", ""):
         assert group.split()[0] != mine.split()[0]  # a group of its own
         assert group.split()[-1] == "19", group
 
 
-@pytest.mark.skipif(not os.path.exists("/proc/self/autogroup"), reason="no autogroups")
+@pytest.mark.skipif(not _autogroup(), reason="no autogroups")
 def test_the_compiling_process_leaves_its_callers_scheduling_group_alone():
     """Run in the caller's session (as the suite's own tests run its entry point), the
     process lowers only itself: the group it shares with the caller keeps its nice."""
