@@ -428,7 +428,7 @@ def _block(
         nbad = 0
         for q in range(nl):
             okv[q] = badf[q] == 0.0
-            nbad += 0 if okv[q] or not alive[q] else 1
+            nbad += 1 if okv[q] < alive[q] else 0  # not ok on a live lane, branch-free
         for q in range(nl if nbad else 0):
             if not okv[q] and alive[q]:
                 bad = -1
