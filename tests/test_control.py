@@ -42,16 +42,11 @@ def reference_u(pb, xh, gh, f, mode=0, accel_only=False):
     return so.B2pinv[i] @ rhs - f
 
 
-@pytest.mark.parametrize("law", ["nftsm", "ntsm", "smc", "pd", "nftsm-gamma-2.5"])
+@pytest.mark.parametrize("law", ["nftsm", "ntsm", "smc", "pd"])
 @pytest.mark.parametrize("z2zero", [False, True])
 def test_first_input_matches_transcription(paper, law, z2zero):
-    """gamma = 2 (Section 4) runs the kernel's branch written for it (|z1|^2 a product,
-    ControllerLaw.kernel_exact); gamma = 2.5 the general one (exp(gamma log|z1|))."""
     sc = paper.model_copy(deep=True)
-    law, _, gamma = law.partition("-gamma-")
     sc.controller = switch_law(sc.controller, "controller", law)
-    if gamma:
-        sc.controller.gamma = float(gamma)
     if law != "pd":
         sc.controller.eta = 0.3
     if law in ("nftsm", "ntsm"):
@@ -140,40 +135,3 @@ def test_every_sample_in_every_mode_matches_transcription(law):
         u_ref = np.linalg.pinv(B2) @ rhs - f
         worst = max(worst, np.max(np.abs(res.u[0, kk] - u_ref)) / (1 + np.max(np.abs(u_ref))))
     assert worst < 1e-9, worst
-
-
-@pytest.mark.parametrize(("law", "gamma"), [("nftsm", 2.0), ("nftsm", 2.5), ("ntsm", 2.0)])
-def test_each_emitted_branch_of_the_law_is_its_numpy_form(law, gamma):
-    """The kernel code of each branch of the law (the general one, values read at run time,
-    and each kernel_exact one, values as literals), run here as plain Python with the
-    kernel's own _spow, against the law's numpy accel() at random errors: the branch taken
-    for gamma = 2 must compute what the general one computes, only with fewer powers.
-    (The super-twisting law, nftsm-st, emits these lines with its own reaching term.)"""
-    import math
-
-    from mjftc.control import CONTROLLERS
-    from mjftc.sim.kernel.lanes import _TINY, _spow
-
-    cls = CONTROLLERS.get(law)
-    extra = {"gamma": gamma} if law == "nftsm" else {}  # the NTSM's gamma is 2, unused
-    params = cls.Params(law=law, chi=0.4, eta=0.3, **extra)
-    from mjftc.api import prepare
-
-    so = prepare("paper")[1].second_order
-    c = cls(params, so, np.zeros(so.k))
-    vals = dict(zip(cls.kernel_names, c.kernel_values()[:, 0], strict=True))
-    rng = np.random.default_rng(3)
-    branches = [{}] + [ex for ex in cls.kernel_exact
-                       if all(vals[k] == v for k, v in ex.items())]
-    assert len(branches) == (2 if gamma == 2.0 else 1)
-    for exact in branches:
-        lines = cls.emit_branch(0, lambda nm: f"v_{nm}_0", exact)
-        npow = sum(ln.count("_spow(") for ln in lines)
-        assert npow == (2 if exact else 3)  # the product replaces exp(gamma log|z1|)
-        code = compile("\n".join(lines), "<law>", "exec")
-        for z1, z1d in 10.0 ** rng.uniform(-6, 0.5, (50, 2)) * rng.choice([-1, 1], (50, 2)):
-            env = {"math": math, "_spow": _spow.py_func, "_TINY": _TINY, "z1_0": z1,
-                   "z1d_0": z1d, "cs_0": 0.0, **{f"v_{k}_0": v for k, v in vals.items()}}
-            exec(code, env)
-            want = c.accel(np.full(so.k, z1), np.full(so.k, z1d))[0]
-            assert env["ad_0"] == pytest.approx(want, rel=1e-12, abs=1e-12)

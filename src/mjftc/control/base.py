@@ -84,11 +84,6 @@ class ControllerLaw(Component):
     #: True for a law with one state per axis in the kernel: its ``emit`` reads ``cs_{a}``
     #: (zero at the first sample) and assigns the next sample's value to it
     kernel_state: ClassVar[bool] = False
-    #: values common enough to deserve code of their own: for each dict (kernel name ->
-    #: value) the kernel carries a second copy of the law's lane loop in which ``v(name)``
-    #: is the literal, taken at run time when every axis holds that value (so a value edit
-    #: still never compiles); the NFTSM's gamma = 2 makes |z1|^gamma a product, not a power
-    kernel_exact: ClassVar[tuple[dict[str, float], ...]] = ()
 
     def __init__(self, params: ControllerParams, second_order: SecondOrderForm, xd):
         self.params = params
@@ -135,41 +130,7 @@ class ControllerLaw(Component):
         rhs = ades - so.A21[mode] @ x1 - so.A22[mode] @ x2 - so.F2[mode] @ np.asarray(ghat)
         return so.B2pinv[mode] @ rhs - f
 
-    @staticmethod
-    def literal(code: str) -> float | None:
-        """The value of a ``v(name)`` that is a literal (a :attr:`kernel_exact` branch), else
-        None (a run-time variable)."""
-        try:
-            return float(code)
-        except ValueError:
-            return None
-
-    @classmethod
-    def power(cls, x: str, a: str) -> str:
-        """Code for x^a (x > 0): for the literal exponents numpy computes without ``pow``
-        (1, 2, 0.5: x, x * x, sqrt x, each exact or correctly rounded, as the reference
-        loop's ``x ** a`` is) that form, else ``_spow`` (exp(a log x))."""
-        lit = cls.literal(a)
-        if lit == 1.0:
-            return f"({x})"
-        if lit == 2.0:
-            return f"(({x}) * ({x}))"
-        if lit == 0.5:
-            return f"math.sqrt({x})"
-        return f"_spow({x}, {a})"
-
     @classmethod
     def code_id(cls) -> str:
-        """The law's kernel code for one axis (what a compiled kernel depends on), with
-        its :attr:`kernel_exact` branches."""
-        codes = ["\n".join(cls.emit(0, lambda nm: f"v_{nm}_0"))]
-        for ex in cls.kernel_exact:
-            codes.append(repr(sorted(ex.items())) + "\n" + "\n".join(
-                cls.emit_branch(0, lambda nm: f"v_{nm}_0", ex)))
-        return "\n".join(codes)
-
-    @classmethod
-    def emit_branch(cls, a: int, var: Callable[[str], str], exact: dict) -> list[str]:
-        """:meth:`emit` for the branch where the values of ``exact`` are known: those as
-        literals, the others the variables ``var(name)``."""
-        return cls.emit(a, lambda nm: repr(float(exact[nm])) if nm in exact else var(nm))
+        """The law's kernel code for one axis (what a compiled kernel depends on)."""
+        return "\n".join(cls.emit(0, lambda nm: f"v_{nm}_0"))

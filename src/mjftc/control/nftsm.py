@@ -106,7 +106,6 @@ class NFTSM(ControllerLaw):
     Params = NFTSMParams
     summary = "nonsingular fast terminal sliding mode, eqs. (30)-(37) (ours)"
     kernel_names = ("ki", "k2", "k2i", "pq", "gam", "eps", "chi", "eta", "phi", "zfl2", "pw3")
-    kernel_exact = ({"gam": 2.0},)  # Section 4's gamma (and the NTSM's, which ignores it)
 
     def _k1inv(self) -> np.ndarray:
         return 1.0 / axes(self.params.k1, self.k, "k1")
@@ -140,27 +139,17 @@ class NFTSM(ControllerLaw):
     @classmethod
     def emit(cls, a, v):
         z1, z1d = f"z1_{a}", f"z1d_{a}"
-        gam = v("gam")
-        lit = cls.literal(gam)
-        gm1 = lit - 1.0 if lit is not None else None
-        if gm1 is not None and "_spow" in cls.power("az1", gam) + cls.power("az1", str(gm1)):
-            gm1 = None  # a literal without an exact form: the general code
         return [
             f"zz2 = {z1d} + {v('chi')} * {z1}",  # z2 = z1' + chi z1 (eq. (30))
             f"az1 = abs({z1})",
             "az2 = abs(zz2)",
-            # |z1|^gamma: a product in the branch for gamma = 2 (kernel_exact), where
-            # |z1|^(gamma-1) is |z1| itself; elsewhere exp(gamma log|z1|), and
-            # |z1|^(gamma-1) = |z1|^gamma / |z1| (one power fewer)
-            *([f"p1 = {cls.power('az1', gam)}", f"pg1 = {cls.power('az1', str(gm1))}"]
-              if gm1 is not None else
-              [f"p1 = _spow(abs({z1}) + _TINY, {gam})",
-               "pg1 = p1 / az1 if az1 > 1e-200 else 0.0"]),
+            f"p1 = _spow(abs({z1}) + _TINY, {v('gam')})",  # |z1|^gamma
             f"p2 = _spow(abs(zz2) + _TINY, {v('pq')})",  # |z2|^(p/q)
             f"reg = _spow(zz2 * zz2 + {v('zfl2')}, {v('pw3')})",  # |z2|_d^(1-p/q)
             f"sm = ({z1} + {v('ki')} * math.copysign(p1, {z1}) + {v('k2i')} * "
             "math.copysign(p2, zz2))",
-            # |z2|^(2-p/q) = z2^2 / |z2|^(p/q)
+            # |z1|^(gamma-1) = |z1|^gamma / |z1|; |z2|^(2-p/q) = z2^2 / |z2|^(p/q)
+            "pg1 = p1 / az1 if az1 > 1e-200 else 0.0",
             f"fast = 1.0 + {v('gam')} * {v('ki')} * pg1",
             "p22 = (az2 * az2) / p2 if az2 > 1e-200 else 0.0",
             f"core = math.copysign(p22, zz2) - {v('chi')} * {z1} * reg",

@@ -203,9 +203,8 @@ def control(st, w, ml) -> Emit:
     """One lane loop per distinct law code (the law is a run-time index into ``st.laws``:
     one compiled kernel serves every packaged law of a comparison). Each branch loads its
     law's per-axis values, then per axis the law sets ad_a, and the input follows by
-    eqs. (34)-(35) (control/base.py). A law with :attr:`kernel_exact` values has a loop of
-    its own for each, taken when every axis holds them; the general loop otherwise."""
-    kk = st.kk
+    eqs. (34)-(35) (control/base.py)."""
+    n, m, r, kk = st.n, st.m, st.r, st.kk
     groups: dict[str, list[int]] = {}
     for idx, law in enumerate(_law_classes(st)):
         groups.setdefault(law.code_id(), []).append(idx)
@@ -217,44 +216,29 @@ def control(st, w, ml) -> Emit:
         for j, nm in enumerate(law.kernel_names):
             for a in range(kk):
                 e(f"v_{nm}_{a} = cvals[{j}, {a}]", 1)
-        for x, exact in enumerate(law.kernel_exact):
-            cond = " and ".join(f"v_{nm}_{a} == {float(val)!r}" for nm, val in exact.items()
-                                for a in range(kk))
-            e(("if " if x == 0 else "elif ") + cond + ":", 1)
-            _law_loop(st, w, ml, e, 2, law, exact)
-        if law.kernel_exact:
-            e("else:", 1)
-        _law_loop(st, w, ml, e, 2 if law.kernel_exact else 1, law, {})
+        e("for q in range(nl):", 1)
+        _load(e, 2, w, ("XH", "xh", n), ("GH", "gh", r), ("FK", "fk", m), ("Z1", "z1", kk),
+              ("Z1D", "z1d", kk))
+        if law.kernel_state:  # the law reads cs_a and leaves its next value there
+            _load(e, 2, w, ("CS", "cs", kk))
+        for a in range(kk):
+            for ln in law.emit(a, lambda nm, a=a: f"v_{nm}_{a}"):
+                e(ln, 2)
+            if law.kernel_state:
+                e(f"{_w(w, 'CS', a)} = cs_{a}", 2)
+            terms = []
+            for j in range(kk):
+                terms.append(_term(st, ml, "A21", a, j, f"xh_{j}"))
+                terms.append(_term(st, ml, "A22", a, j, f"xh_{kk + j}"))
+            terms += [_term(st, ml, "F2", a, j, f"gh_{j}") for j in range(r)]
+            _sum(e, 2, "sa", "0.0", terms)
+            e(f"ad_{a} = ad_{a} - sa", 2)
+        for c in range(m):
+            _sum(e, 2, "su", f"-fk_{c}",
+                 [_term(st, ml, "B2", c, a, f"ad_{a}") for a in range(kk)])
+            e(f"{_w(w, 'U', c)} = su", 2)
+            e(f"{_w(w, 'UF', c)} = su + fk_{c}", 2)
     return e
-
-
-def _law_loop(st, w, ml, e, ind, law, exact: dict) -> None:
-    """The lane loop of one law: ``exact`` its values known in this branch (literals in the
-    code, :attr:`mjftc.control.ControllerLaw.kernel_exact`), the others read at run time."""
-    n, m, r, kk = st.n, st.m, st.r, st.kk
-    e("for q in range(nl):", ind)
-    i2 = ind + 1
-    _load(e, i2, w, ("XH", "xh", n), ("GH", "gh", r), ("FK", "fk", m), ("Z1", "z1", kk),
-          ("Z1D", "z1d", kk))
-    if law.kernel_state:  # the law reads cs_a and leaves its next value there
-        _load(e, i2, w, ("CS", "cs", kk))
-    for a in range(kk):
-        for ln in law.emit_branch(a, lambda nm, a=a: f"v_{nm}_{a}", exact):
-            e(ln, i2)
-        if law.kernel_state:
-            e(f"{_w(w, 'CS', a)} = cs_{a}", i2)
-        terms = []
-        for j in range(kk):
-            terms.append(_term(st, ml, "A21", a, j, f"xh_{j}"))
-            terms.append(_term(st, ml, "A22", a, j, f"xh_{kk + j}"))
-        terms += [_term(st, ml, "F2", a, j, f"gh_{j}") for j in range(r)]
-        _sum(e, i2, "sa", "0.0", terms)
-        e(f"ad_{a} = ad_{a} - sa", i2)
-    for c in range(m):
-        _sum(e, i2, "su", f"-fk_{c}",
-             [_term(st, ml, "B2", c, a, f"ad_{a}") for a in range(kk)])
-        e(f"{_w(w, 'U', c)} = su", i2)
-        e(f"{_w(w, 'UF', c)} = su + fk_{c}", i2)
 
 
 def observer(st, w, ml) -> Emit:
