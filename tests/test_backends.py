@@ -153,8 +153,6 @@ def test_background_compile_process_runs_the_job_and_cleans_up(tmp_path, monkeyp
     assert not os.path.exists(job)
 
 
-# the compiling process's own entry point, on a job that does not exist (it fails at once,
-# after lowering its priority), then what the kernel says of that process
 def _autogroup() -> str:
     """This process's autogroup line ("/autogroup-540 nice 0"), or "" where there is none."""
     try:
@@ -163,6 +161,8 @@ def _autogroup() -> str:
         return ""
 
 
+# the compiling process's own entry point, on a job that does not exist (it fails at once,
+# after lowering its priority), then what the kernel says of that process
 _PROBE = """
 import os, runpy, sys
 sys.argv = ["background", "/nonexistent/job.pkl"]
@@ -207,13 +207,13 @@ def test_background_compile_runs_at_the_lowest_priority_in_its_own_scheduling_gr
 def test_the_compiling_process_leaves_its_callers_scheduling_group_alone():
     """Run in the caller's session (as the suite's own tests run its entry point), the
     process lowers only itself: the group it shares with the caller keeps its nice."""
-    before = open("/proc/self/autogroup").read().split()
+    before = _autogroup().split()
     out = subprocess.run([sys.executable, "-c", _PROBE], capture_output=True, text=True,
                          timeout=60, check=True)
     prio, leader, group = out.stdout.splitlines()
     assert int(prio) == 19 and leader == "False"
     assert group.split() == before
-    assert open("/proc/self/autogroup").read().split() == before
+    assert _autogroup().split() == before
 
 
 def test_general_kernel_runs_value_edits_that_change_the_entry_pattern():
