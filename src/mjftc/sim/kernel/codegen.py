@@ -33,6 +33,7 @@ import numpy as np
 
 from . import sections as sec
 from .args import ARG_NAMES
+from .lockstep import lockstep
 from .single_assign import single_assignment
 
 __all__ = ["Structure", "kernel_for", "kernel_source", "kernel_cache_dir", "is_compiled",
@@ -115,6 +116,7 @@ def _source_and_key(st: Structure) -> tuple[str, str]:
     # the file holds the source renamed by single_assign.py: its code is in the key, so a
     # cached kernel needs no renaming (0.1 s a structure) to be found
     h.update((Path(__file__).parent / "single_assign.py").read_bytes())
+    h.update((Path(__file__).parent / "lockstep.py").read_bytes())
     for helper in _own_template(st)[1]:
         h.update((Path(__file__).parent / helper).read_bytes())
     h.update(numba.__version__.encode())
@@ -126,7 +128,7 @@ def _renamed(st: Structure) -> str:
     """The generated source with one name per assignment in the straight-line loops: the
     same code for the compiler's back end, a smaller SSA pass for its front end (numba
     rebuilds single assignment once per name defined more than once; single_assign.py)."""
-    return single_assignment(_source_and_key(st)[0])
+    return lockstep(single_assignment(_source_and_key(st)[0]))
 
 
 def _own_template(st: Structure) -> tuple[str | None, tuple[str, ...]]:
