@@ -9,7 +9,8 @@ of ``LANES`` runs go to threads by :func:`run_blocks`. The fractional powers of 
 laws use :func:`_slog` / :func:`_sexp`, written in plain IEEE arithmetic (bit-level range
 reduction through a bitcast, then polynomials by explicit fused multiply-adds; about 1e-16
 relative error), because calls to the C library's ``exp``/``log`` cannot be vectorised here
-(no SVML). No fast-math
+(no SVML); :mod:`.lockstep` writes a loop's independent powers interleaved, statement by
+statement of these two functions, from their source here. No fast-math
 flags: a lane computes the same bits whether it runs in a vector register or in a scalar
 remainder, so a run's trajectory does not depend on the block size, the chunking or the
 thread count.
