@@ -8,12 +8,14 @@ values, infinities and NaN, where the bits of exp(a log x) are the most fragile.
 from __future__ import annotations
 
 import ast
+import inspect
 import textwrap
 
 import numba
 import numpy as np
 import pytest
 
+from mjftc.sim.kernel import lanes
 from mjftc.sim.kernel import lockstep as ls
 
 # a lane loop shaped like a law's: loads, a store and a load of the same buffer between the
@@ -149,3 +151,23 @@ def test_spow_must_stay_exp_of_a_times_log(monkeypatch, tmp_path):
     monkeypatch.setattr(ls, "_LANES", fake)
     with pytest.raises(RuntimeError, match="_sexp\\(a \\* _slog\\(x\\)\\)"):
         ls._power_program()
+
+
+@pytest.mark.parametrize("specialize", [True, False])
+def test_the_paper_kernel_takes_the_nftsm_powers_of_all_three_axes_in_one_group(specialize):
+    # what the speed of docs/PERFORMANCE.md (fourteenth session) rests on: an emitter
+    # that stopped the grouping (a store between the axes, say) would lose it silently
+    from mjftc.api import prepare
+    from mjftc.sim.engine import structure
+
+    src = structure(prepare("paper")[1], specialize=specialize)[0].source
+    law = src[src.index("if law == 0 or law == 1:"):src.index("elif law == 2:")]
+    code = [ln for ln in law.splitlines() if not ln.strip().startswith("#")]
+    assert law.count("# the powers below in lockstep") == 1
+    assert sum("= _spow(" in ln for ln in law.splitlines()) == 9  # the group's note
+    assert not any("_spow(" in ln for ln in code)
+    # each power's log and exp: the lines of lanes._slog and _sexp with a fused multiply-add
+    per = sum("_fma(" in ln for f in (lanes._slog, lanes._sexp)
+              for ln in inspect.getsource(f.py_func).splitlines())
+    assert per > 20
+    assert sum(ln.strip().startswith("_pw") and "_fma(" in ln for ln in code) == 9 * per
