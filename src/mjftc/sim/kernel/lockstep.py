@@ -36,6 +36,8 @@ from __future__ import annotations
 
 import ast
 import builtins
+import copy
+import re
 from pathlib import Path
 
 from .single_assign import _PLAIN
@@ -90,7 +92,7 @@ def _power_program() -> list[tuple[str, ast.expr]]:
 
 
 def _rename(node: ast.expr, ren: dict[str, str]) -> ast.expr:
-    node = ast.parse(ast.unparse(node), mode="eval").body  # a copy
+    node = copy.deepcopy(node)
     for n in ast.walk(node):
         if isinstance(n, ast.Name) and n.id in ren:
             n.id = ren[n.id]
@@ -193,23 +195,36 @@ def _order(body: list[ast.stmt]) -> tuple[list[int], list[int], list[int]] | Non
 
 
 def _bodies(fn: ast.FunctionDef) -> list[tuple[ast.For, list[ast.stmt]]]:
-    return [(n, n.body) for n in ast.walk(fn)
-            if isinstance(n, ast.For) and not n.orelse
-            and all(isinstance(s, _PLAIN) for s in n.body)]
+    """The ``for`` loops of ``fn`` whose bodies are plain statements (found through the
+    statements only: a walk of every expression node cost a third of the pass)."""
+    out, todo = [], list(fn.body)
+    while todo:
+        n = todo.pop()
+        if isinstance(n, ast.For) and not n.orelse \
+                and all(isinstance(s, _PLAIN) for s in n.body):
+            out.append((n, n.body))
+        for field in ("body", "orelse", "finalbody", "handlers"):
+            todo.extend(x for x in getattr(n, field, ()) if isinstance(x, ast.AST))
+    return sorted(out, key=lambda nb: nb[0].lineno)
 
 
 def lockstep(src: str, func: str = "_block") -> str:
     """``src`` with the powers of each straight-line loop of ``func`` in lockstep (module
     docstring); ``src`` itself when there is nothing to group."""
+    if src.count("_spow(") < 2:
+        return src
     tree = ast.parse(src)
-    fn = next((n for n in ast.walk(tree) if isinstance(n, ast.FunctionDef)
+    fn = next((n for n in tree.body if isinstance(n, ast.FunctionDef)
                and n.name == func), None)
     if fn is None:
         return src
-    taken = {n.id for n in ast.walk(tree) if isinstance(n, ast.Name)} | set(dir(builtins))
+    # every identifier of the module (a superset of its names): the new names avoid them
+    taken = set(re.findall(r"[A-Za-z_]\w*", src)) | set(dir(builtins))
     lines = src.splitlines(keepends=True)
     edits = []  # (first line, last line, new text), 1-based inclusive
     for tag, (loop, body) in enumerate(_bodies(fn)):
+        if sum(_power(s) is not None for s in body) < 2:
+            continue  # nothing to group: no dependency analysis (a quadratic pass)
         spans = [(s.lineno, s.end_lineno) for s in body]
         if any(b[0] <= a[1] for a, b in zip(spans, spans[1:], strict=False)):
             continue  # two statements on one line
@@ -237,16 +252,10 @@ def lockstep(src: str, func: str = "_block") -> str:
         return src
     for a, b, new in sorted(edits, reverse=True):
         lines[a - 1:b] = [new]
-    out = "".join(lines)
-    return _import_helpers(out)
-
-
-def _import_helpers(src: str) -> str:
-    """``src`` with the lockstep code's helpers imported from lanes after its imports."""
-    tree = ast.parse(src)
-    last = max(n.end_lineno for n in tree.body if isinstance(n, (ast.Import, ast.ImportFrom)))
-    lines = src.splitlines(keepends=True)
-    imp = ("from mjftc.sim.kernel.lanes import " + ", ".join(HELPERS)
-           + "  # the lockstep powers (lockstep.py)\n")
-    lines.insert(last, imp)
+    # the helpers imported after the module's imports above every edit (lines that stand)
+    first = min(a for a, _, _ in edits)
+    last = max((n.end_lineno for n in tree.body if isinstance(n, (ast.Import, ast.ImportFrom))
+                and n.end_lineno < first), default=0)
+    lines.insert(last, "from mjftc.sim.kernel.lanes import " + ", ".join(HELPERS)
+                 + "  # the lockstep powers (lockstep.py)\n")
     return "".join(lines)
