@@ -76,6 +76,51 @@ def _fma(typingctx, a, b, c):
     return types.float64(types.float64, types.float64, types.float64), codegen
 
 
+@intrinsic
+def _stream(typingctx, arr, i, j, k, val):
+    """``arr[i, j, k] = val`` as a streaming store (LLVM's ``!nontemporal``: on x86 a
+    ``movnti``, which writes the line without reading it first).
+
+    For the record, which a block writes and does not read again: rows of 16 lanes, each
+    row in lines no other part of the step touches, 45 MB per 256 runs of the paper, so
+    every ordinary store of it missed the cache and waited for its line to be read from
+    memory (docs/PERFORMANCE.md, fourteenth session). The same value is stored: the bits of
+    the record do not change. Streaming stores are weakly ordered: :func:`_fence` after the
+    last makes them visible to every thread before the block returns."""
+    if not (isinstance(arr, types.Array) and arr.ndim == 3):
+        return None
+
+    def codegen(context, builder, sig, args):
+        from numba.core import cgutils
+
+        aryty = sig.args[0]
+        ary = context.make_array(aryty)(context, builder, args[0])
+        idx = [context.cast(builder, a, t, types.intp)
+               for a, t in zip(args[1:4], sig.args[1:4], strict=True)]
+        ptr = cgutils.get_item_pointer2(context, builder, data=ary.data,
+                                        shape=cgutils.unpack_tuple(builder, ary.shape),
+                                        strides=cgutils.unpack_tuple(builder, ary.strides),
+                                        layout=aryty.layout, inds=idx)
+        st = builder.store(context.cast(builder, args[4], sig.args[4], aryty.dtype), ptr)
+        st.set_metadata("nontemporal",
+                        builder.module.add_metadata([llvm_ir.Constant(llvm_ir.IntType(32), 1)]))
+        return context.get_dummy_value()
+
+    return types.void(arr, i, j, k, val), codegen
+
+
+@intrinsic
+def _fence(typingctx):
+    """A full memory fence (LLVM ``fence seq_cst``; x86 ``mfence``, which orders streaming
+    stores too): the end of a block that wrote its record by :func:`_stream`."""
+
+    def codegen(context, builder, sig, args):
+        builder.fence("seq_cst")
+        return context.get_dummy_value()
+
+    return types.void(), codegen
+
+
 @numba.njit(inline="always", **_opts)
 def _slog(x):
     """log(x) for normal x > 0: bit-level range reduction, then a series (~1e-16 relative)."""

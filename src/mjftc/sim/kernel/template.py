@@ -66,11 +66,13 @@ from mjftc.sim.kernel.lanes import (
     LANES,
     _advance,
     _eval_signals,
+    _fence,
     _load_computer,
     _load_lane,
     _load_plant,
     _opts,
     _spow,
+    _stream,
     run_blocks,
 )
 
@@ -237,20 +239,20 @@ def _block(
                 o_mode[rec, lo + q] = mode[q]
             for q in range(nv if flight else 0):
                 o_bel[rec, lo + q] = bmode[q]
-            # (the work rows read flat, W[row * L + q]: unit stride the compiler can see)
+            # (the work rows read flat, W[row * L + q]; streaming stores: lanes._stream)
             for i in range(n):
                 for q in range(nv):
-                    o_x[rec, i, lo + q] = W[(O_X + i) * L + q]
+                    _stream(o_x, rec, i, lo + q, W[(O_X + i) * L + q])
                 for q in range(nv):
-                    o_xhat[rec, i, lo + q] = W[(O_XH + i) * L + q]
+                    _stream(o_xhat, rec, i, lo + q, W[(O_XH + i) * L + q])
             for i in range(r):
                 for q in range(nv):
-                    o_g[rec, i, lo + q] = W[(O_GK + i) * L + q]
+                    _stream(o_g, rec, i, lo + q, W[(O_GK + i) * L + q])
                 for q in range(nv):
-                    o_ghat[rec, i, lo + q] = W[(O_GH + i) * L + q]
+                    _stream(o_ghat, rec, i, lo + q, W[(O_GH + i) * L + q])
             for i in range(m):
                 for q in range(nv):
-                    o_u[rec, i, lo + q] = W[(O_U + i) * L + q]
+                    _stream(o_u, rec, i, lo + q, W[(O_U + i) * L + q])
             rec += 1
         if k == nsteps:
             break
@@ -426,6 +428,7 @@ def _block(
                     xh[i, q] = 0.0
                 for i in range(r):
                     etah[i, q] = 0.0
+    _fence()  # the record's streaming stores seen by every thread from here
 
 
 def run_kernel(
