@@ -68,10 +68,13 @@ def instrument(src: str, addr: int) -> tuple[str, list[str]]:
             out += [ln, "        _t0 = tsc()"]
             inloop = True
             continue
-        if inloop and ln.startswith("def run_kernel"):
+        if inloop and ln.strip() and not ln.startswith("        "):
+            # the first line after the step loop (the block's fence, or the next def)
+            blanks = 0
             while out[-1] == "":
                 out.pop()
-            out += [p.format(i=len(names) - 1) for p in probe] + ["", ""]
+                blanks += 1
+            out += [p.format(i=len(names) - 1) for p in probe] + [""] * blanks
             inloop = False
         elif inloop and ln.startswith("        # ") and (
                 ln.startswith("        # ---- ") or "switch exactly at" in ln):
