@@ -23,6 +23,7 @@ import threading
 import numba
 from llvmlite import ir as llvm_ir
 from numba import types
+from numba.core import cgutils
 from numba.extending import intrinsic
 
 from ...model.signals import eval_program
@@ -91,8 +92,6 @@ def _stream(typingctx, arr, i, j, k, val):
         return None
 
     def codegen(context, builder, sig, args):
-        from numba.core import cgutils
-
         aryty = sig.args[0]
         ary = context.make_array(aryty)(context, builder, args[0])
         idx = [context.cast(builder, a, t, types.intp)

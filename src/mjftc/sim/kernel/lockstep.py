@@ -40,14 +40,11 @@ import copy
 import re
 from pathlib import Path
 
-from .single_assign import _PLAIN
+from .single_assign import plain_loops
 
 _LANES = Path(__file__).with_name("lanes.py")
 #: calls that read no memory and write nothing: the rest order everything around them
 _PURE = {"_spow", "abs", "min", "max", "float", "int", "_bits", "_from_bits", "_fma"}
-#: the helpers of lanes.py the lockstep code calls or reads (imported by the kernel module)
-HELPERS = ("_bits", "_from_bits", "_fma", "_LN2_HI", "_LN2_LO", "_INV_LN2", "_SQRT2",
-           "_ROUND")
 
 
 def _functions() -> dict[str, ast.FunctionDef]:
@@ -86,9 +83,16 @@ def _power_program() -> list[tuple[str, ast.expr]]:
         for s in stmts:
             (t,) = s.targets
             prog.append((t.id, _rename(s.value, ren)))
-            ren[t.id] = t.id
         prog.append((out, _rename(value, ren)))
     return prog
+
+
+def _helpers(prog) -> tuple[str, ...]:
+    """The globals of lanes.py the program reads (imported by the kernel module): every name
+    it loads that is neither one of its locals nor a builtin."""
+    local = {"x", "a"} | {nm for nm, _ in prog}
+    return tuple(sorted({n.id for _, e in prog for n in ast.walk(e) if isinstance(n, ast.Name)}
+                        - local - set(dir(builtins))))
 
 
 def _rename(node: ast.expr, ren: dict[str, str]) -> ast.expr:
@@ -100,6 +104,8 @@ def _rename(node: ast.expr, ren: dict[str, str]) -> ast.expr:
 
 
 _PROGRAM = _power_program()
+#: the helpers of lanes.py the lockstep code calls or reads
+HELPERS = _helpers(_PROGRAM)
 
 
 def group_lines(powers: list[tuple[str, str, str]], taken: set[str], tag: int) -> list[str]:
@@ -185,27 +191,13 @@ def _order(body: list[ast.stmt]) -> tuple[list[int], list[int], list[int]] | Non
         for i in preds[j]:
             a |= anc[i]
         anc.append(a)
-    powers = [j for j, s in enumerate(body) if _power(s)]
-    group = [p for p in powers if not (anc[p] & set(powers))]
+    powers = {j for j, s in enumerate(body) if _power(s)}
+    group = sorted(p for p in powers if not anc[p] & powers)
     if len(group) < 2:
         return None
-    up = sorted(set().union(*(anc[p] for p in group)))
-    rest = [j for j in range(len(body)) if j not in set(up) | set(group)]
-    return up, group, rest
-
-
-def _bodies(fn: ast.FunctionDef) -> list[tuple[ast.For, list[ast.stmt]]]:
-    """The ``for`` loops of ``fn`` whose bodies are plain statements (found through the
-    statements only: a walk of every expression node cost a third of the pass)."""
-    out, todo = [], list(fn.body)
-    while todo:
-        n = todo.pop()
-        if isinstance(n, ast.For) and not n.orelse \
-                and all(isinstance(s, _PLAIN) for s in n.body):
-            out.append((n, n.body))
-        for field in ("body", "orelse", "finalbody", "handlers"):
-            todo.extend(x for x in getattr(n, field, ()) if isinstance(x, ast.AST))
-    return sorted(out, key=lambda nb: nb[0].lineno)
+    up = set().union(*(anc[p] for p in group))
+    placed = up | set(group)
+    return sorted(up), group, [j for j in range(len(body)) if j not in placed]
 
 
 def lockstep(src: str, func: str = "_block") -> str:
@@ -222,7 +214,8 @@ def lockstep(src: str, func: str = "_block") -> str:
     taken = set(re.findall(r"[A-Za-z_]\w*", src)) | set(dir(builtins))
     lines = src.splitlines(keepends=True)
     edits = []  # (first line, last line, new text), 1-based inclusive
-    for tag, (loop, body) in enumerate(_bodies(fn)):
+    for tag, loop in enumerate(plain_loops(fn)):
+        body = loop.body
         if sum(_power(s) is not None for s in body) < 2:
             continue  # nothing to group: no dependency analysis (a quadratic pass)
         spans = [(s.lineno, s.end_lineno) for s in body]

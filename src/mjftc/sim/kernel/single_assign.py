@@ -27,10 +27,22 @@ import builtins
 _PLAIN = (ast.Assign, ast.AugAssign, ast.Expr, ast.Pass)
 
 
+def plain_loops(fn: ast.FunctionDef) -> list[ast.For]:
+    """The ``for`` loops of ``fn`` whose bodies are plain statements, in source order (found
+    through the statements only: a walk of every expression node is most of the cost)."""
+    out, todo = [], list(fn.body)
+    while todo:
+        n = todo.pop()
+        if isinstance(n, ast.For) and not n.orelse \
+                and all(isinstance(s, _PLAIN) for s in n.body):
+            out.append(n)
+        for fld in ("body", "orelse", "finalbody", "handlers", "cases"):
+            todo.extend(x for x in getattr(n, fld, ()) if isinstance(x, ast.AST))
+    return sorted(out, key=lambda n: n.lineno)
+
+
 def _bodies(fn: ast.FunctionDef) -> list[list[ast.stmt]]:
-    return [n.body for n in ast.walk(fn)
-            if isinstance(n, ast.For) and not n.orelse
-            and all(isinstance(s, _PLAIN) for s in n.body)]
+    return [n.body for n in plain_loops(fn)]
 
 
 def _unsafe(fn: ast.FunctionDef, bodies) -> set[str]:
