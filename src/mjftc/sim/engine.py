@@ -15,7 +15,8 @@ from ..estimation.adaptive import discretize_observer
 from ..model.markov import ModePath
 from ..scenario.assemble import Problem, mode_path_arrays
 from .kernel.args import KernelArgs
-from .kernel.codegen import Structure, is_compiled, is_loaded, kernel_for
+from .kernel.codegen import Structure, block_for, is_compiled, is_loaded, kernel_for
+from .kernel.pipeline import run_segments
 from .result import SimResult
 
 __all__ = ["simulate_problem", "kernel_cached", "choose_engine", "ENGINES"]
@@ -172,14 +173,22 @@ def _draws(problem: Problem, seed: int, idx: np.ndarray, paths):
     R = len(idx)
     x0 = np.empty((problem.system.n, R))
     prm = np.zeros((max(len(problem.param_names), 1), R))
-    drawn = []
-    for q, run in enumerate(idx):
-        _, xi, pi, path = problem.draw_run(seed, int(run))
-        x0[:, q] = xi
-        if len(problem.param_names):
-            prm[:, q] = pi
-        drawn.append(path if paths is None else paths[q])
+    drawn: list = [None] * R
+    _draw_into(problem, seed, idx, paths, 0, R, x0, prm, drawn)
     return x0, prm, drawn
+
+
+def _draw_into(problem: Problem, seed: int, idx: np.ndarray, paths, lo: int, hi: int,
+               x0: np.ndarray, prm: np.ndarray, drawn: list) -> None:
+    """The draws of runs ``idx[lo:hi]`` into columns lo..hi-1 of x0 and prm and entries of
+    ``drawn`` (:func:`_draws`, a part at a time)."""
+    npar = len(problem.param_names)
+    for q in range(lo, hi):
+        _, xi, pi, path = problem.draw_run(seed, int(idx[q]))
+        x0[:, q] = xi
+        if npar:
+            prm[:, q] = pi
+        drawn[q] = path if paths is None else paths[q]
 
 
 def _signal_tables(problem: Problem, prm0: np.ndarray):
@@ -294,10 +303,25 @@ def simulate_problem(
         return _served(problem, seed, idx, record_every, paths)
     sysm, g, so, s = problem.system, problem.gains, problem.second_order, problem.signals
     n, m, r = sysm.n, sysm.m, sysm.r
-    x0, prm, drawn = _draws(problem, seed, idx, paths)
-    pt, pm, poff = mode_path_arrays(drawn)
     Ts, K = problem.Ts, problem.nsteps
     Phi, Gu, Ge, Kg = _observer(problem)
+    st, kinds = structure(problem, (Phi, Gu, Ge, Kg), specialize=specialize)
+    if not is_loaded(st):
+        from .kernel.background import wait_for
+
+        wait_for(st)  # a background compile of it is running: load its result
+    if own_template(problem):
+        from .rotor_engine import simulate_rotors
+
+        return simulate_rotors(problem, st, kernel_for(st), seed, idx, record_every, paths)
+    # the draws: all of them first, or (a large batch on several threads) the first
+    # segment, the rest while the kernel runs the blocks drawn (_segments)
+    x0 = np.empty((n, R))
+    prm = np.zeros((max(len(problem.param_names), 1), R))
+    drawn: list = [None] * R
+    first = _first_segment(R, paths)
+    _draw_into(problem, seed, idx, paths, 0, first, x0, prm, drawn)
+    pt, pm, poff = _segment_paths(drawn[:first], 0, R)
     nrec = K // record_every + 1
     # the kernel writes (time, component, run), runs innermost like its lanes; users get
     # (run, time, component) views of the same memory
@@ -309,18 +333,9 @@ def simulate_problem(
     breaks = s.breaks()
     tab_g, tab_f, tab_gl, tab_fl = _signal_tables(
         problem, prm[:, 0] if R else np.zeros(prm.shape[0]))
-    st, kinds = structure(problem, (Phi, Gu, Ge, Kg), specialize=specialize)
     ctrl = problem.controller
-    if not is_loaded(st):
-        from .kernel.background import wait_for
-
-        wait_for(st)  # a background compile of it is running: load its result
-    if own_template(problem):
-        from .rotor_engine import simulate_rotors
-
-        return simulate_rotors(problem, st, kernel_for(st), seed, idx, record_every, paths)
-    fl = _flight_args(problem, seed, idx, drawn, nrec)
-    kernel_for(st)(*KernelArgs(
+    fl = _flight_args(problem, seed, idx, drawn[:first], nrec, R)
+    ka = KernelArgs(
         A=sysm.A, B=sysm.B, F=sysm.F, C=sysm.C, Phi=Phi, Gu=Gu, Ge=Ge, K=Kg,
         zeta=float(g.zeta), law=st.laws.index(ctrl.name), A21=so.A21, A22=so.A22,
         B2pinv=so.B2pinv, F2=so.F2, xd=ctrl.xd, cvals=np.ascontiguousarray(ctrl.kernel_values()),
@@ -339,7 +354,11 @@ def simulate_problem(
         **dict(zip(("kA", "kB", "kF", "kC", "kK", "kPhi", "kGu", "kGe", "kA21", "kA22", "kF2",
                     "kB2"), kinds, strict=True)),
         **fl,
-    ).values())
+    )
+    if first == R:
+        kernel_for(st)(*ka.values())
+    else:
+        run_segments(block_for(st), _segments(problem, seed, idx, ka, first, x0, prm, drawn))
     view = {k: v.transpose(2, 0, 1) for k, v in o.items() if k != "mode"}
     plant = None
     if fl["flight"]:
@@ -356,29 +375,93 @@ def simulate_problem(
         plant=plant)
 
 
-def _flight_args(problem: Problem, seed: int, idx: np.ndarray, drawn, nrec: int) -> dict:
+def _first_segment(R: int, paths) -> int:
+    """How many runs are drawn before the kernel starts: all of them, or for a batch of at
+    least :data:`PIPELINE_MIN_RUNS` runs (sampled paths, several threads) the first
+    :data:`FIRST_SEGMENT` (kernel/pipeline.py)."""
+    import numba
+
+    if paths is not None or R < PIPELINE_MIN_RUNS or numba.get_num_threads() <= 1:
+        return R
+    return FIRST_SEGMENT
+
+
+#: a batch of at least this many runs on more than one thread draws its runs while the
+#: kernel runs the blocks already drawn (kernel/pipeline.py); a smaller one draws them all
+#: first. The first segment is two blocks (2 LANES runs); each later one doubles, so the
+#: blocks drawn stay ahead of the threads (a paper run's draws take about 40 us, its
+#: kernel 0.7 ms on one thread) and a batch has few segments (12 for 10^5 runs).
+PIPELINE_MIN_RUNS = 128
+FIRST_SEGMENT = 32
+
+
+def _segment_paths(part: list, lo: int, R: int):
+    """Mode path arrays (times, modes, offsets) for the kernel of ``part``, the paths of
+    runs lo..lo+len(part)-1 of R: the offsets array has R + 1 entries, those of these runs
+    set, the others never read by their blocks."""
+    t, md, off = mode_path_arrays(part)
+    if lo == 0 and len(part) == R:
+        return t, md, off
+    full = np.empty(R + 1, np.int64)
+    full[lo:lo + len(part) + 1] = off
+    return t, md, full
+
+
+def _segments(problem: Problem, seed: int, idx: np.ndarray, ka: KernelArgs, first: int,
+              x0: np.ndarray, prm: np.ndarray, drawn: list):
+    """(b0, b1, args) of kernel/pipeline.run_segments: the first segment's blocks (drawn
+    already), then each later segment drawn (into x0, prm and ``drawn``, the arrays ``ka``
+    holds) with its mode paths, twice as many runs as the one before."""
+    import dataclasses
+
+    from .kernel.lanes import LANES
+
+    R = len(idx)
+    yield 0, first // LANES, ka.values()
+    lo, size = first, first
+    while lo < R:
+        hi = min(R, lo + size)
+        _draw_into(problem, seed, idx, None, lo, hi, x0, prm, drawn)
+        pt, pm, poff = _segment_paths(drawn[lo:hi], lo, R)
+        mine = dict(path_t=pt, path_m=pm, path_off=poff)
+        if ka.flight:
+            mine.update(_believed_arrays(problem, drawn, lo, hi, R))
+        yield lo // LANES, -(-hi // LANES), dataclasses.replace(ka, **mine).values()
+        lo, size = hi, 2 * size
+
+
+def _believed_arrays(problem: Problem, drawn: list, lo: int, hi: int, R: int) -> dict:
+    """The believed mode paths of runs lo..hi-1 as the kernel's bpath arrays."""
+    from ..model.mode_information import believed_path
+
+    mi = problem.scenario.mode_information
+    bt, bm, boff = _segment_paths([believed_path(pa, mi) for pa in drawn[lo:hi]], lo, R)
+    return dict(bpath_t=bt, bpath_m=bm, bpath_off=boff)
+
+
+def _flight_args(problem: Problem, seed: int, idx: np.ndarray, drawn, nrec: int,
+                 R: int) -> dict:
     """The linear kernel's flight arguments (:class:`.kernel.args.KernelArgs`, the
     template's docstring): for an idealised problem (ideal sensors, known mode) the flag off
-    and placeholders; otherwise the believed paths, the IMU's scales and channels, the delay
+    and placeholders; otherwise the believed paths (of the runs drawn so far, ``drawn``: a
+    first segment of the R runs, or all of them), the IMU's scales and channels, the delay
     and the draws' keys."""
-    from ..model.mode_information import believed_path
     from ..model.plants import PLANTS
     from ..model.sensors import imu_scales
 
     sc = problem.scenario
-    R = len(idx)
     i3 = np.zeros(3, np.int64)
     if problem.idealised:
         return dict(flight=False, bpath_t=np.zeros(1), bpath_m=np.zeros(1, np.int64),
                     bpath_off=np.zeros(R + 1, np.int64), imu=False, imu_ang=i3, imu_rate=i3,
                     sig_g=0.0, walk=0.0, sig_a=0.0, dly=0, seed=int(seed),
                     runs=np.zeros(1, np.int64), o_bel=np.zeros((1, 1), np.int64))
-    bt, bm, boff = mode_path_arrays([believed_path(pa, sc.mode_information) for pa in drawn])
+    bel = _believed_arrays(problem, drawn, 0, len(drawn), R)
     sens = sc.sensors
     imu = sens.model == "imu"
     sig_g, walk, sig_a = imu_scales(sens, problem.Ts) if imu else (0.0, 0.0, 0.0)
     ang, rate = (PLANTS.get(sc.plant.kind).imu_channels(sc.plant) if imu else (i3, i3))
-    return dict(flight=True, bpath_t=bt, bpath_m=bm, bpath_off=boff, imu=imu,
+    return dict(flight=True, **bel, imu=imu,
                 imu_ang=np.asarray(ang, np.int64), imu_rate=np.asarray(rate, np.int64),
                 sig_g=float(sig_g), walk=float(walk), sig_a=float(sig_a),
                 dly=int(sens.delay_samples), seed=int(seed),

@@ -262,6 +262,13 @@ def kernel_for(st: Structure):
     return _module(st).run_kernel
 
 
+def block_for(st: Structure):
+    """The compiled ``_block(b, *args)`` of structure ``st`` (what ``run_kernel`` runs for
+    every block, with the arguments in :data:`.args.ARG_NAMES` order): for
+    :func:`.pipeline.run_segments`."""
+    return _module(st)._block
+
+
 def _module(st: Structure):
     """The kernel module of ``st``, its file written and imported once per process."""
     key = st.key
