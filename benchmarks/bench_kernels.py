@@ -47,6 +47,7 @@ def main() -> None:
     if a.against:
         return against(a)
     from mjftc.api import prepare
+    from mjftc.sim import engine
     from mjftc.sim.engine import simulate_problem
 
     _, pb = prepare("paper")
@@ -54,22 +55,49 @@ def main() -> None:
     for nm in res:
         simulate_problem(pb, seed=1, runs=a.runs, engine="kernel", record_every=10,
                          specialize=nm == "specialised")
+    inner = _time_compiled_call(engine)
     for _ in range(a.repeats):
         for nm in res:
             c, w = time.process_time(), time.perf_counter()
             simulate_problem(pb, seed=1, runs=a.runs, engine="kernel", record_every=10,
                              specialize=nm == "specialised")
-            res[nm].append((time.process_time() - c, time.perf_counter() - w))
+            res[nm].append((time.process_time() - c, time.perf_counter() - w, inner.pop()))
     if a.json:
-        print(json.dumps({nm: [statistics.median(x for x, _ in v),
-                               statistics.median(y for _, y in v)] for nm, v in res.items()}))
+        print(json.dumps({nm: [statistics.median(x for x, _, _ in v),
+                               statistics.median(y for _, y, _ in v)] for nm, v in res.items()}))
         return
     print(f"load average {os.getloadavg()[0]:.1f}; paper, {a.runs} runs, record_every=10")
     for nm, v in res.items():
-        cpu = sorted(x for x, _ in v)[len(v) // 2]
-        wall = sorted(y for _, y in v)[len(v) // 2]
+        cpu = sorted(x for x, _, _ in v)[len(v) // 2]
+        wall = sorted(y for _, y, _ in v)[len(v) // 2]
+        call = sorted(z for _, _, z in v)[len(v) // 2]
         print(f"  {nm:12s} wall {wall:.3f} s  cpu {cpu:.3f} s  "
-              f"{a.runs * pb.nsteps / wall:.3g} trajectory-steps/s")
+              f"{a.runs * pb.nsteps / wall:.3g} trajectory-steps/s; of the wall the "
+              f"compiled call {call:.3f} s ({a.runs * pb.nsteps / call:.3g} steps/s), "
+              f"before it (draws and arguments, one core) {wall - call:.3f} s")
+
+
+def _time_compiled_call(engine) -> list:
+    """Wrap ``engine.kernel_for`` and ``engine.run_segments`` so that each kernel call
+    appends its wall time to the returned list. simulate_problem spends the rest before
+    it: the first runs' draws on one core (all of them for a batch drawn first), the
+    arguments; in a pipelined batch (sim/kernel/pipeline.py) the later draws run inside
+    the call, beside the blocks."""
+    got: list = []
+
+    def timed(fn):
+        def call(*args):
+            w = time.perf_counter()
+            out = fn(*args)
+            got.append(time.perf_counter() - w)
+            return out
+
+        return call
+
+    own = engine.kernel_for
+    engine.kernel_for = lambda st: timed(own(st))
+    engine.run_segments = timed(engine.run_segments)
+    return got
 
 
 HELPERS = ("mjftc/sim/kernel/lanes.py", "mjftc/sim/kernel/draws.py", "mjftc/sim/kernel/args.py",
