@@ -13,6 +13,7 @@ import scipy.linalg
 import scipy.stats
 
 from mjftc.errors import ScenarioError
+from mjftc.model import markov
 from mjftc.model.markov import Generator, run_rng
 
 PI = np.array([[-0.36, 0.16, 0.16, 0.04], [0.64, -0.84, 0.16, 0.04],
@@ -161,3 +162,46 @@ def test_sample_path_draws_what_the_plain_numpy_loop_draws(Pi):
         t, m = _plain_path(gen, b, i0, 7.5)
         assert p.times.tobytes() == t.tobytes() and (p.modes == m).all(), run
         assert a.random() == b.random()
+
+
+_SEEDS = [0, 1, 7, 12345, 2**32 - 1, 2**32, 2**40 + 3, 2**127 + 5, 2**130 + 9]
+_RUNS = [0, 1, 2, 17, 255, 10**6, 2**31, 2**32 - 1]
+
+
+@pytest.mark.parametrize("seed", _SEEDS)
+def test_batch_seed_words_are_numpys_seedsequence(seed):
+    """markov._seed_words (SeedSequence's pool mixed once per seed, the run's word mixed in
+    for all runs at once) against numpy's SeedSequence(seed, spawn_key=(run,))
+    .generate_state(4, uint64), and PCG64's state from them against numpy's PCG64, for
+    seeds of one to five 32-bit words and runs from 0 to 2^32 - 1."""
+    words = markov._seed_words(seed, _RUNS)
+    for r, w in zip(_RUNS, words, strict=True):
+        ss = np.random.SeedSequence(seed, spawn_key=(r,))
+        np.testing.assert_array_equal(w, ss.generate_state(4, np.uint64))
+        assert markov._pcg64_state(w) == np.random.PCG64(ss).state
+
+
+def test_batch_generators_draw_what_run_rng_draws(monkeypatch):
+    """run_rngs yields, run after run, a generator in run_rng's state: the same uniforms,
+    exponentials and normals, without run_rng (the batch path); runs of 2^32 and beyond
+    (out of its range) fall back to run_rng."""
+    def draws(g):
+        return np.concatenate([g.random(3), g.standard_exponential(3), g.normal(size=3)])
+
+    runs = [5, 0, 2**32 - 1, 77]
+    want = [draws(run_rng(11, r)) for r in runs]
+    with monkeypatch.context() as m:
+        m.setattr(markov, "run_rng", None)  # the batch path never calls it
+        got = [draws(g) for g in markov.run_rngs(11, runs)]
+    np.testing.assert_array_equal(got, want)
+    big = [2**32, 3 * 2**40]
+    assert markov._seed_words(11, big) is None
+    np.testing.assert_array_equal([draws(g) for g in markov.run_rngs(11, big)],
+                                  [draws(run_rng(11, r)) for r in big])
+
+
+def test_batch_generators_fall_back_when_numpy_seeds_otherwise(monkeypatch):
+    wrong = markov._seed_words(3, [0, 1, 2]) ^ np.uint64(1)
+    monkeypatch.setattr(markov, "_seed_words", lambda seed, runs: wrong)
+    for r, g in zip(range(3), markov.run_rngs(3, range(3)), strict=True):
+        assert g.bit_generator.state == run_rng(3, r).bit_generator.state

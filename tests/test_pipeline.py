@@ -139,9 +139,9 @@ def test_the_rotor_vehicle_draws_each_run_once(monkeypatch):
     calls = []
     own = type(pb).draw_run
 
-    def counted(self, seed, run):
+    def counted(self, seed, run, **kw):
         calls.append(run)
-        return own(self, seed, run)
+        return own(self, seed, run, **kw)
 
     monkeypatch.setattr(type(pb), "draw_run", counted)
     E.simulate_problem(pb, seed=1, runs=3, engine="kernel", record_every=50)

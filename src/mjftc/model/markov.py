@@ -9,6 +9,7 @@ files, tables and figures.
 from __future__ import annotations
 
 import bisect
+from collections.abc import Iterator
 from dataclasses import dataclass
 
 import numpy as np
@@ -16,7 +17,7 @@ import scipy.linalg
 
 from ..errors import ScenarioError
 
-__all__ = ["Generator", "ModePath", "run_rng"]
+__all__ = ["Generator", "ModePath", "run_rng", "run_rngs"]
 
 #: rows must sum to zero within this fraction of the largest rate
 ROW_SUM_RTOL = 1e-9
@@ -29,6 +30,118 @@ def run_rng(seed: int, run: int) -> np.random.Generator:
     draws never depend on chunking, worker count or executor.
     """
     return np.random.default_rng(np.random.SeedSequence(int(seed), spawn_key=(int(run),)))
+
+
+def run_rngs(seed: int, runs) -> Iterator[np.random.Generator]:
+    """The generators of ``runs``, one after another, each in the state
+    :func:`run_rng` gives it: the same draws, in a fifth of the time (a batch's draws).
+
+    :func:`run_rng` spends 17 us a run building the SeedSequence and hashing it into PCG64's
+    seed. Here the SeedSequence's pool is mixed once for ``seed`` and the runs' words are
+    mixed in, and the seed words generated, for all runs at once in numpy (numpy's
+    algorithm: :func:`_seed_words`); each run then sets one generator's state (PCG64's
+    seeding, :func:`_pcg64_state`). The generator yielded is *one object*, re-seeded for
+    each run: use it before taking the next. A check against numpy's own construction on
+    the first run of every call falls back to :func:`run_rng` per run if ever they differ
+    (a numpy that changed its seeding); tests/test_markov.py compares them on many seeds
+    and runs."""
+    runs = [int(r) for r in runs]
+    seed = int(seed)
+    words = _seed_words(seed, runs)
+    bg = np.random.PCG64(0)
+    rng = np.random.Generator(bg)
+    if words is not None and runs:
+        bg.state = _pcg64_state(words[0])
+        if bg.state != np.random.PCG64(np.random.SeedSequence(seed, spawn_key=(runs[0],))).state:
+            words = None
+    if words is None:
+        for r in runs:
+            yield run_rng(seed, r)
+        return
+    for w in words:
+        bg.state = _pcg64_state(w)
+        yield rng
+
+
+# numpy's SeedSequence (numpy/random/bit_generator.pyx), for pool size 4
+_INIT_A, _MULT_A = 0x43B0D7E5, 0x931E8875
+_INIT_B, _MULT_B = 0x8B51F9DD, 0x58F38DED
+_MIX_L, _MIX_R = 0xCA01F9DD, 0x4973F715
+_M32 = 0xFFFFFFFF
+
+
+def _u32_words(n: int) -> list[int]:
+    """An int as SeedSequence reads it: 32-bit words, least significant first; 0 -> [0]."""
+    out = [n & _M32] if n == 0 else []
+    while n > 0:
+        out.append(n & _M32)
+        n >>= 32
+    return out
+
+
+def _seed_words(seed: int, runs: list[int]) -> np.ndarray | None:
+    """(runs, 4) uint64: ``SeedSequence(seed, spawn_key=(run,)).generate_state(4,
+    np.uint64)`` for every run at once; None when a run or the seed is out of this
+    function's range (a negative, a run of 2^32 or more: run_rng's own path)."""
+    if seed < 0 or any(r < 0 or r > _M32 for r in runs):
+        return None
+    ent = _u32_words(seed)
+    ent = ent + [0] * (4 - len(ent))  # padded to the pool size: a spawn key follows
+    hc = _INIT_A
+
+    def hashmix(v, hc):  # (value, new hash constant); v an int or a uint64 array
+        v = (v ^ hc) & _M32
+        hc = (hc * _MULT_A) & _M32
+        v = (v * hc) & _M32
+        return v ^ (v >> 16), hc
+
+    def mix(x, y):
+        r = (_MIX_L * x - _MIX_R * y) & _M32
+        return r ^ (r >> 16)
+
+    pool = []
+    for i in range(4):
+        v, hc = hashmix(ent[i], hc)
+        pool.append(v)
+    for i_src in range(4):
+        for i_dst in range(4):
+            if i_src != i_dst:
+                h, hc = hashmix(pool[i_src], hc)
+                pool[i_dst] = mix(pool[i_dst], h)
+    for extra in ent[4:]:  # a seed of more than 128 bits
+        for i_dst in range(4):
+            h, hc = hashmix(extra, hc)
+            pool[i_dst] = mix(pool[i_dst], h)
+    # the spawn key (run,): one more word per run, vectorised (uint64 holds the products)
+    w = np.asarray(runs, dtype=np.uint64)
+    vec = [np.full(len(runs), p, np.uint64) for p in pool]
+    for i_dst in range(4):
+        h, hc = hashmix(w, hc)
+        vec[i_dst] = mix(vec[i_dst], h)
+    # generate_state(4, uint64): 8 words from the pool in turn, little-endian pairs
+    hb = _INIT_B
+    out = np.empty((len(runs), 8), np.uint64)
+    for i in range(8):
+        v = vec[i % 4] ^ np.uint64(hb)
+        hb = (hb * _MULT_B) & _M32
+        v = (v * np.uint64(hb)) & np.uint64(_M32)
+        out[:, i] = v ^ (v >> np.uint64(16))
+    return out[:, 0::2] | (out[:, 1::2] << np.uint64(32))
+
+
+_PCG_MULT = 0x2360ED051FC65DA44385DF649FCCF645
+_M128 = (1 << 128) - 1
+
+
+def _pcg64_state(words) -> dict:
+    """PCG64's state seeded by 4 uint64 seed words (numpy's pcg64_set_seed: the state
+    from words 0-1, the stream from words 2-3, two steps), as ``PCG64.state`` takes it."""
+    w0, w1, w2, w3 = (int(x) for x in words)
+    initstate, initseq = (w0 << 64) | w1, (w2 << 64) | w3
+    inc = ((initseq << 1) | 1) & _M128
+    state = (((inc + initstate) & _M128) * _PCG_MULT + inc) & _M128
+    return {"bit_generator": "PCG64", "state": {"state": state, "inc": inc},
+            "has_uint32": 0, "uinteger": 0}
 
 
 @dataclass(frozen=True)

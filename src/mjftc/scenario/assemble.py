@@ -89,14 +89,16 @@ class Problem:
     def horizon(self) -> float:
         return self.nsteps * self.Ts
 
-    def draw_run(self, seed: int, run: int):
+    def draw_run(self, seed: int, run: int, rng: np.random.Generator | None = None):
         """Initial mode, x0, parameters and mode path of one run, from its own generator.
 
         Draw order (fixed, documented): initial mode, initial-state perturbation, parameters
-        in ``[parameters]`` order, then the mode path.
+        in ``[parameters]`` order, then the mode path. ``rng``: the run's generator in the
+        state ``run_rng(seed, run)`` gives it, made already (a batch's
+        :func:`~mjftc.model.markov.run_rngs`); None: made here.
         """
         rz = self.scenario.randomize
-        rng = run_rng(seed, run)
+        rng = run_rng(seed, run) if rng is None else rng
         gen = self.system.generator
         if rz.initial_mode == "fixed":
             i0 = self.initial_mode

@@ -12,7 +12,7 @@ import numpy as np
 from ..control import PACKAGED
 from ..errors import UsageError
 from ..estimation.adaptive import discretize_observer
-from ..model.markov import ModePath
+from ..model.markov import ModePath, run_rngs
 from ..scenario.assemble import Problem, mode_path_arrays
 from .kernel.args import KernelArgs
 from .kernel.codegen import Structure, block_for, is_compiled, is_loaded, kernel_for
@@ -183,8 +183,8 @@ def _draw_into(problem: Problem, seed: int, idx: np.ndarray, paths, lo: int, hi:
     """The draws of runs ``idx[lo:hi]`` into columns lo..hi-1 of x0 and prm and entries of
     ``drawn`` (:func:`_draws`, a part at a time)."""
     npar = len(problem.param_names)
-    for q in range(lo, hi):
-        _, xi, pi, path = problem.draw_run(seed, int(idx[q]))
+    for q, rng in zip(range(lo, hi), run_rngs(seed, idx[lo:hi]), strict=True):
+        _, xi, pi, path = problem.draw_run(seed, int(idx[q]), rng=rng)
         x0[:, q] = xi
         if npar:
             prm[:, q] = pi
