@@ -21,6 +21,7 @@ import math
 import numpy as np
 
 from .chattering import chattering_metrics
+from .nan_reductions import nanmax, nanmean
 
 __all__ = ["settling_time", "rms", "run_metrics", "overshoot", "iae", "ise",
            "total_variation", "response_time"]
@@ -42,16 +43,12 @@ def settling_time(t, y, ref=0.0, band=0.02):
 
 
 def rms(y, axis=0):
-    """Root mean square, ignoring NaN."""
-    import warnings
-
+    """Root mean square, ignoring NaN (NaN for an all-NaN window, reported as null)."""
     y = np.asarray(y, float)
     y2 = y * y
     if not np.isnan(y2).any():  # the common case: no diverged run, plain (faster) mean
         return np.sqrt(np.mean(y2, axis=axis))
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore", RuntimeWarning)  # all-NaN window -> NaN, reported as null
-        return np.sqrt(np.nanmean(y2, axis=axis))
+    return np.sqrt(nanmean(y2, axis=axis))
 
 
 def overshoot(y, ref=0.0, y0=None):
@@ -142,13 +139,9 @@ def _norm(a, b=None) -> np.ndarray:
 
 
 def _nanmax(a, axis):
-    import warnings
-
     if not np.isnan(a).any():
         return np.max(a, axis=axis)
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore", RuntimeWarning)
-        return np.nanmax(a, axis=axis)
+    return nanmax(a, axis=axis)
 
 
 def batch_metrics(res, keep: dict | None = None) -> dict:

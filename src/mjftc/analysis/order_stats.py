@@ -40,10 +40,11 @@ from __future__ import annotations
 
 import math
 import threading
-import warnings
 
 import numba
 import numpy as np
+
+from .nan_reductions import nanpercentile
 
 __all__ = ["PERCENTILES", "percentile_bands", "preload"]
 
@@ -523,10 +524,9 @@ def _bands(a: np.ndarray, force_full: bool = False, sample: int | None = None,
     out[(status & 3) == 1] = np.nan
     left = np.flatnonzero((status & 3) == 2)
     if left.size:
-        with np.errstate(invalid="ignore"), warnings.catch_warnings():
-            warnings.simplefilter("ignore", RuntimeWarning)
+        with np.errstate(invalid="ignore"):
             for t in left:
-                out[t] = np.nanpercentile(a[t], PERCENTILES)
+                out[t] = nanpercentile(a[t], PERCENTILES)
     return out, status
 
 

@@ -12,9 +12,10 @@ block at a time.
 from __future__ import annotations
 
 import math
-import warnings
 
 import numpy as np
+
+from .nan_reductions import nanpercentile
 
 __all__ = ["describe", "transient_occupancy", "exact_error_moment", "Z95", "binomial_upper95"]
 
@@ -62,9 +63,8 @@ def _percentile_bands(a: np.ndarray, overwrite: bool = False, axis: int = 0) -> 
         return percentile_bands(a, axis)
     if np.isfinite(a).all():
         return np.percentile(a, [5, 50, 95], axis=axis, overwrite_input=overwrite).T
-    with np.errstate(invalid="ignore"), warnings.catch_warnings():
-        warnings.simplefilter("ignore", RuntimeWarning)  # all-NaN columns
-        return np.nanpercentile(a, [5, 50, 95], axis=axis, overwrite_input=overwrite).T
+    with np.errstate(invalid="ignore"):  # all-NaN columns: NaN, quietly (nan_reductions)
+        return nanpercentile(a, [5, 50, 95], axis=axis, overwrite_input=overwrite).T
 
 
 def _p0(pb) -> np.ndarray:
