@@ -146,3 +146,33 @@ def test_the_rotor_vehicle_draws_each_run_once(monkeypatch):
     monkeypatch.setattr(type(pb), "draw_run", counted)
     E.simulate_problem(pb, seed=1, runs=3, engine="kernel", record_every=50)
     assert sorted(calls) == [0, 1, 2]
+
+
+def test_concurrent_batches_restore_the_switch_interval():
+    """Three threads each running segments at once (a Dask worker's threads), started and
+    ended in staggered order: the interval is short while any draws, and the process's own
+    once the last one is done."""
+    before = sys.getswitchinterval()
+    seen = []
+
+    def block(b, seg):
+        time.sleep(0.001)
+
+    def one(delay):
+        time.sleep(delay)
+
+        def segs():
+            for j in range(4):
+                time.sleep(0.003)
+                seen.append(sys.getswitchinterval())
+                yield 2 * j, 2 * j + 2, (j,)
+
+        run_segments(block, segs())
+
+    threads = [threading.Thread(target=one, args=(d,)) for d in (0.0, 0.004, 0.009)]
+    for th in threads:
+        th.start()
+    for th in threads:
+        th.join()
+    assert seen and max(seen) <= min(before, 2e-4)
+    assert sys.getswitchinterval() == before

@@ -72,8 +72,7 @@ def run_segments(block: Callable, segments: Iterable[tuple[int, int, tuple]]) ->
                 cond.notify_all()
 
     threads: list[threading.Thread] = []
-    before = sys.getswitchinterval()
-    sys.setswitchinterval(min(before, SWITCH_INTERVAL))
+    _short_switches(True)
     try:
         for seg in it:
             with cond:
@@ -91,7 +90,7 @@ def run_segments(block: Callable, segments: Iterable[tuple[int, int, tuple]]) ->
             errors.append(exc)
             cond.notify_all()
     finally:
-        sys.setswitchinterval(before)
+        _short_switches(False)
     with cond:
         state["done"] = True
         cond.notify_all()
@@ -100,3 +99,24 @@ def run_segments(block: Callable, segments: Iterable[tuple[int, int, tuple]]) ->
         th.join()
     if errors:
         raise errors[0]
+
+
+_SWITCH = {"active": 0, "before": None}
+_SWITCH_LOCK = threading.Lock()
+
+
+def _short_switches(on: bool) -> None:
+    """The switch interval at most :data:`SWITCH_INTERVAL` while any thread of the process
+    is inside :func:`run_segments` drawing (several can be: a Dask worker's threads), and
+    back to what it was when the last one leaves: counted under a lock, so one caller's
+    exit never restores the interval under another, nor leaves it short."""
+    with _SWITCH_LOCK:
+        if on:
+            if _SWITCH["active"] == 0:
+                _SWITCH["before"] = sys.getswitchinterval()
+                sys.setswitchinterval(min(_SWITCH["before"], SWITCH_INTERVAL))
+            _SWITCH["active"] += 1
+        else:
+            _SWITCH["active"] -= 1
+            if _SWITCH["active"] == 0:
+                sys.setswitchinterval(_SWITCH["before"])
