@@ -89,7 +89,7 @@ def test_every_block_runs_once_with_its_segments_arguments_after_its_draws(threa
     old = numba.get_num_threads()
     numba.set_num_threads(min(threads, numba.config.NUMBA_NUM_THREADS))
     try:
-        run_segments(block, _segments(37, sizes, log))
+        run_segments(block, _segments(37, sizes, log), 37)
     finally:
         numba.set_num_threads(old)
     assert sorted(b for b, _, _ in seen) == list(range(37))
@@ -110,7 +110,7 @@ def test_a_block_error_is_reraised_and_the_other_threads_stop():
             raise ValueError("block 3")
 
     with pytest.raises(ValueError, match="block 3"):
-        run_segments(block, _segments(40, [2, 2, 4, 8, 16, 8], []))
+        run_segments(block, _segments(40, [2, 2, 4, 8, 16, 8], []), 40)
     assert len(calls) < 40
     assert not [t for t in threading.enumerate() if t.name.startswith("mjftc-block")]
 
@@ -124,7 +124,7 @@ def test_a_draw_error_is_reraised_after_the_running_blocks_and_the_interval_rest
         time.sleep(0.002)
 
     with pytest.raises(RuntimeError, match="a draw failed"):
-        run_segments(block, _segments(40, [2, 2, 4, 8, 16, 8], [], fail_after=2))
+        run_segments(block, _segments(40, [2, 2, 4, 8, 16, 8], [], fail_after=2), 40)
     assert set(calls) <= {0, 1, 2, 3}  # only blocks whose draws were made
     assert not [t for t in threading.enumerate() if t.name.startswith("mjftc-block")]
     assert sys.getswitchinterval() == before
@@ -167,7 +167,7 @@ def test_concurrent_batches_restore_the_switch_interval():
                 seen.append(sys.getswitchinterval())
                 yield 2 * j, 2 * j + 2, (j,)
 
-        run_segments(block, segs())
+        run_segments(block, segs(), 8)
 
     threads = [threading.Thread(target=one, args=(d,)) for d in (0.0, 0.004, 0.009)]
     for th in threads:

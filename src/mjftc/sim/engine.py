@@ -16,6 +16,7 @@ from ..model.markov import ModePath, run_rngs
 from ..scenario.assemble import Problem, mode_path_arrays
 from .kernel.args import KernelArgs
 from .kernel.codegen import Structure, block_for, is_compiled, is_loaded, kernel_for
+from .kernel.lanes import LANES
 from .kernel.pipeline import run_segments
 from .result import SimResult
 
@@ -168,13 +169,14 @@ def kernel_cached(problem: Problem) -> bool:
     return is_compiled(structure(problem)[0])
 
 
-def _draws(problem: Problem, seed: int, idx: np.ndarray, paths):
-    """Initial states (n, R), parameters (P, R) and mode paths of runs ``idx``."""
+def _draws(problem: Problem, seed: int, idx: np.ndarray, paths, upto: int | None = None):
+    """Initial states (n, R), parameters (P, R) and mode paths of runs ``idx``: all of
+    them, or only the first ``upto`` (the rest by :func:`_draw_into`, ``_segments``)."""
     R = len(idx)
     x0 = np.empty((problem.system.n, R))
     prm = np.zeros((max(len(problem.param_names), 1), R))
     drawn: list = [None] * R
-    _draw_into(problem, seed, idx, paths, 0, R, x0, prm, drawn)
+    _draw_into(problem, seed, idx, paths, 0, R if upto is None else upto, x0, prm, drawn)
     return x0, prm, drawn
 
 
@@ -316,11 +318,8 @@ def simulate_problem(
         return simulate_rotors(problem, st, kernel_for(st), seed, idx, record_every, paths)
     # the draws: all of them first, or (a large batch on several threads) the first
     # segment, the rest while the kernel runs the blocks drawn (_segments)
-    x0 = np.empty((n, R))
-    prm = np.zeros((max(len(problem.param_names), 1), R))
-    drawn: list = [None] * R
     first = _first_segment(R, paths)
-    _draw_into(problem, seed, idx, paths, 0, first, x0, prm, drawn)
+    x0, prm, drawn = _draws(problem, seed, idx, paths, first)
     pt, pm, poff = _segment_paths(drawn[:first], 0, R)
     nrec = K // record_every + 1
     # the kernel writes (time, component, run), runs innermost like its lanes; users get
@@ -355,10 +354,8 @@ def simulate_problem(
                     "kB2"), kinds, strict=True)),
         **fl,
     )
-    if first == R:
-        kernel_for(st)(*ka.values())
-    else:
-        run_segments(block_for(st), _segments(problem, seed, idx, ka, first, x0, prm, drawn))
+    run_segments(block_for(st), _segments(problem, seed, idx, ka, first, x0, prm, drawn),
+                 -(-R // LANES))
     view = {k: v.transpose(2, 0, 1) for k, v in o.items() if k != "mode"}
     plant = None
     if fl["flight"]:
@@ -414,10 +411,8 @@ def _segments(problem: Problem, seed: int, idx: np.ndarray, ka: KernelArgs, firs
     holds) with its mode paths, twice as many runs as the one before."""
     import dataclasses
 
-    from .kernel.lanes import LANES
-
     R = len(idx)
-    yield 0, first // LANES, ka.values()
+    yield 0, -(-first // LANES), ka.values()
     lo, size = first, first
     while lo < R:
         hi = min(R, lo + size)

@@ -18,8 +18,6 @@ thread count.
 
 from __future__ import annotations
 
-import threading
-
 import numba
 from llvmlite import ir as llvm_ir
 from numba import types
@@ -27,6 +25,7 @@ from numba.core import cgutils
 from numba.extending import intrinsic
 
 from ...model.signals import eval_program
+from .pipeline import run_segments
 
 LANES = 16
 
@@ -251,7 +250,8 @@ def _load_computer(q, md, C, K, Phi, Gu, Ge, A21, A22, F2, B2pinv,
 def run_blocks(block, runs: int, args: tuple) -> None:
     """``block(b, *args)`` for every block b of ``LANES`` of ``runs`` runs, on as many
     threads as numba's thread count of the calling thread (``numba.get_num_threads()``:
-    ``NUMBA_NUM_THREADS``, ``numba.set_num_threads``; a campaign's chunk thread sets 1).
+    ``NUMBA_NUM_THREADS``, ``numba.set_num_threads``; a campaign's chunk thread sets 1):
+    :func:`.pipeline.run_segments` with the batch as one segment.
 
     A Python loop, not a ``prange`` in a compiled function: numba compiled such a function's
     parallel region as a second function that links the whole block in and optimises it
@@ -261,29 +261,4 @@ def run_blocks(block, runs: int, args: tuple) -> None:
     releases the GIL (``nogil``). Blocks write disjoint lanes of the outputs, so the result
     does not depend on the threads or their order."""
     nblocks = (runs + LANES - 1) // LANES
-    nt = min(numba.get_num_threads(), nblocks)
-    if nt <= 1:
-        for b in range(nblocks):
-            block(b, *args)
-        return
-    todo = iter(range(nblocks))  # shared: next() on it is atomic under the GIL
-    errors: list[BaseException] = []
-
-    def work():
-        try:
-            for b in todo:
-                if errors:
-                    return
-                block(b, *args)
-        except BaseException as exc:  # noqa: BLE001 - re-raised in the calling thread
-            errors.append(exc)
-
-    threads = [threading.Thread(target=work, name=f"mjftc-block-{i}", daemon=True)
-               for i in range(nt - 1)]
-    for th in threads:
-        th.start()
-    work()  # the calling thread takes blocks too
-    for th in threads:
-        th.join()
-    if errors:
-        raise errors[0]
+    run_segments(block, [(0, nblocks, args)], nblocks)

@@ -26,16 +26,19 @@ import numba
 SWITCH_INTERVAL = 2e-4
 
 
-def run_segments(block: Callable, segments: Iterable[tuple[int, int, tuple]]) -> None:
+def run_segments(block: Callable, segments: Iterable[tuple[int, int, tuple]],
+                 nblocks: int) -> None:
     """``block(b, *args)`` for every block ``b`` of every segment ``(b0, b1, args)``
-    (blocks ``b0 <= b < b1``; the segments in order, together every block once), on as
-    many threads as numba's thread count of the calling thread; the calling thread
-    produces the segments (the iterator's work: the draws) and then takes blocks too.
+    (blocks ``b0 <= b < b1``; the segments in order, together the ``nblocks`` blocks once
+    each), on as many threads as numba's thread count of the calling thread (at most
+    ``nblocks``); the calling thread produces the segments (the iterator's work: the
+    draws) and then takes blocks too. :func:`.lanes.run_blocks` is the batch as one
+    segment.
 
     An exception in a block or in the iterator stops the other threads after their
     current block and is re-raised here once they have stopped."""
     it = iter(segments)
-    nt = numba.get_num_threads()
+    nt = min(numba.get_num_threads(), nblocks)
     if nt <= 1:
         for b0, b1, args in it:
             for b in range(b0, b1):
