@@ -92,20 +92,21 @@ os._exit(0)
 
 
 def test_campaign_figures_drawn_by_the_painter_are_the_same_bytes(tmp_path):
-    """A small campaign in a fresh process (the painter draws the band figures: checked)
-    and the same with MJFTC_FIGURE_PROCESS=0 (all drawn in the campaign's process)."""
+    """A small campaign in a fresh process (the painter draws all four figures: checked,
+    and the campaign's process never imports matplotlib) and the same with
+    MJFTC_FIGURE_PROCESS=0 (all drawn in the campaign's process)."""
     code = """
 import sys
 from pathlib import Path
 from mjftc.report import campaign_figures as F, painter
 used, here = [], []
-start, att, err = painter.start, F._attitude_bands, F._error_bands
+start = painter.start
 painter.start = lambda: used.append(start()) or used[-1]
-# the band figures drawn in this process (the painter's calls are in its own copy)
-F._attitude_bands = lambda *a: here.append(1) or att(*a)
-F._error_bands = lambda *a: here.append(1) or err(*a)
+# the figures drawn in this process (the painter's calls are in its own copy)
+for name in ("_attitude_bands", "_error_bands", "_ise_histogram", "_mode_occupancy"):
+    setattr(F, name, (lambda f: lambda *a: here.append(1) or f(*a))(getattr(F, name)))
 F.run_campaign_with_figures("paper", Path(sys.argv[1]), runs=40, seed=3, chunk=16)
-print(used[0] is not None, len(here))
+print(used[0] is not None, len(here), "matplotlib" in sys.modules)
 """
     a, b = tmp_path / "a", tmp_path / "b"
     ra = subprocess.run([sys.executable, "-c", code, str(a)], capture_output=True, text=True,
@@ -113,9 +114,9 @@ print(used[0] is not None, len(here))
     rb = subprocess.run([sys.executable, "-c", code, str(b)], capture_output=True, text=True,
                         timeout=600, env={**os.environ, "MJFTC_FIGURE_PROCESS": "0"})
     assert ra.returncode == 0 and rb.returncode == 0, ra.stderr + rb.stderr
-    # with the painter, neither band figure was drawn in the campaign's process
-    assert ra.stdout.split() == ["True", "0"], ra.stdout
-    assert rb.stdout.split() == ["False", "2"], rb.stdout
+    # with the painter, no figure was drawn in the campaign's process, nor matplotlib loaded
+    assert ra.stdout.split() == ["True", "0", "False"], ra.stdout
+    assert rb.stdout.split() == ["False", "4", "True"], rb.stdout
     names = sorted(p.name for p in (a / "figures").glob("*.png"))
     assert len(names) == 4
     for n in names:

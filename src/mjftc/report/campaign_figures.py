@@ -28,18 +28,21 @@ def run_campaign_with_figures(scenario, out: Path, *,
                               progress: Callable[[int, int], None] | None = None,
                               **kw) -> dict:
     """:func:`~mjftc.campaign.runner.run_campaign` (same arguments), then
-    :func:`write_figures`; the bands' kernel and matplotlib are loaded while the chunks
-    run (:func:`_preload`), the two figures that need no percentile band are drawn while
-    the summary computes the bands (:func:`mjftc.campaign.summary.beside_bands`), and the
-    two that need them by a second process (:mod:`.painter`) while this one finishes the
-    others and summary.json; all are written after summary.json. The figures are the
-    same bytes whoever draws them."""
+    :func:`write_figures`. A second process (:mod:`.painter`) makes the store, imports
+    matplotlib while the chunks run, and draws all four figures: the two that need no
+    percentile band while the summary computes the bands
+    (:func:`mjftc.campaign.summary.beside_bands`), the two that need them once they are
+    in; this process imports neither zarr nor matplotlib (a process's first figure costs
+    0.5-0.9 CPU-s of imports, fonts and text layout, paid once instead of twice:
+    docs/PERFORMANCE.md). Where there is no painter (or it is gone) they are drawn here,
+    with matplotlib loaded while the chunks run (:func:`_preload`). All are written after
+    summary.json; the figures are the same bytes whoever draws them."""
     from . import painter as painting
 
     calls = []
     # forked now, while this process has one thread (the chunk threads start later): it
     # imports zarr and makes a new campaign's store (runner.store_maker), then imports
-    # matplotlib while the chunks run, and draws the band figures at the end
+    # matplotlib while the chunks run, and draws the figures at the end
     painter = painting.start()
     if painter is not None:
         try:
@@ -75,52 +78,52 @@ def run_campaign_with_figures(scenario, out: Path, *,
         if len(calls) == 1 and painter is not None:
             try:
                 painter.submit(_preload_plotting)
-            except OSError:  # the painter is gone: the band figures are drawn here
+            except OSError:  # the painter is gone: the figures are drawn here
                 pass
         if len(calls) == 2:
-            threading.Thread(target=_preload, args=(total,), name="mjftc-preload",
-                             daemon=True).start()
+            # the bands' kernel, and matplotlib only if this process will draw
+            threading.Thread(target=_preload, args=(total, painter is None),
+                             name="mjftc-preload", daemon=True).start()
         if progress is not None:
             progress(done, total)
 
     early: dict[str, bytes] = {}
-    later: list[int] = []  # the painter's job of the band figures, once submitted
+    unbanded: list[int] = []  # the painter's job of the two figures without a band
+    banded: list[tuple] = []  # what the band figures need, once the bands are in
 
     def beside(summary):
         # the two figures that need no percentile band, drawn while the bands are computed
-        # on two threads (they release the GIL); written after summary.json
+        # on two threads (they release the GIL): by the painter, else here; written after
+        # summary.json
+        if painter is not None:
+            try:
+                unbanded.append(painter.submit(_draw_unbanded_figures, str(out),
+                                               _unbanded_part(summary)))
+                return
+            except OSError:  # the painter is gone: drawn here
+                pass
         try:
-            t = np.asarray(summary["e2_t"]["t"])
-            early["ise_histogram.png"] = _png(_ise_histogram(Path(out), summary))
-            early["mode_occupancy.png"] = _png(_mode_occupancy(t, summary["occupancy"],
-                                                               summary["runs_completed"]))
+            early.update(_draw_unbanded_figures(out, summary))
         except Exception:  # noqa: BLE001 - write_figures draws them again and reports it
             early.clear()
 
     def then(summary):
-        # the two band figures, by the painter as soon as the bands are in (called on
-        # the summary's band thread), while this process draws the two above
-        if painter is None:
-            return
-        part = {k: summary[k] for k in ("e2_t", "bands", "exact_second_moment",
-                                        "runs_completed")}
-        plant = _campaign_system(Path(out))
-        try:
-            # one job for both: the pipe holds one message while the painter draws (a
-            # second one, as large, waited for the first figure: 0.4 s, measured)
-            later.append(painter.submit(_draw_band_figures, part, plant))
-        except OSError:  # the painter is gone: they are drawn here
-            later.clear()
+        # called on the summary's band thread as soon as the bands are in: what the band
+        # figures need. The job is sent from this thread once the summary is written and
+        # the first job's figures are read back: one thread talks to the painter, and a
+        # job is never sent while the painter may be blocked sending a result nobody
+        # reads (each figure job's message and result are larger than a pipe holds)
+        if painter is not None:
+            banded.append(({k: summary[k] for k in ("e2_t", "bands", "exact_second_moment",
+                                                    "runs_completed")},
+                           _campaign_system(Path(out))))
 
     try:
         with beside_bands(beside, then), (store_maker(make_store) if painter is not None
                                           else contextlib.nullcontext()):
             summary = run_campaign(scenario, out, progress=cb, **kw)
-        for job in later:
-            try:
-                early.update(painter.result(job, _PAINTER_TIMEOUT))
-            except Exception:  # noqa: BLE001 - drawn here instead (and any error reported)
-                pass
+        if painter is not None:
+            _painted(painter, unbanded, banded, early)
     finally:
         if painter is not None:
             painter.close()
@@ -134,6 +137,25 @@ def run_campaign_with_figures(scenario, out: Path, *,
                            "committed; free space and run it again with resume=True to draw "
                            "them") from None
     return summary
+
+
+def _painted(painter, unbanded: list[int], banded: list[tuple], drawn: dict) -> None:
+    """The painter's figures into ``drawn``: the job without a band read back, then the
+    band figures' job sent and read back (never sent after the first job failed). A
+    figure the painter does not deliver (gone, failed, too slow) is left out:
+    :func:`_write_figures` draws it here."""
+    for job in unbanded:
+        try:
+            drawn.update(painter.result(job, _PAINTER_TIMEOUT))
+        except Exception:  # noqa: BLE001 - drawn here instead (and any error reported)
+            # and nothing more sent: a painter that timed out may be blocked sending
+            return
+    for part, plant in banded:
+        try:
+            drawn.update(painter.result(painter.submit(_draw_band_figures, part, plant),
+                                        _PAINTER_TIMEOUT))
+        except Exception:  # noqa: BLE001 - drawn here instead (and any error reported)
+            pass
 
 
 #: how long the painter's results are waited for before they are made here instead (s)
@@ -153,10 +175,24 @@ def _draw_band_figures(summary: dict, plant) -> dict[str, bytes]:
             "error_bands.png": _png(_error_bands(t, summary, n))}
 
 
-def _preload(runs: int) -> None:
+def _unbanded_part(summary: dict) -> dict:
+    """What :func:`_draw_unbanded_figures` reads of the summary (sent to the painter)."""
+    return {k: summary[k] for k in ("e2_t", "occupancy", "runs_completed", "ise_e")}
+
+
+def _draw_unbanded_figures(out, summary: dict) -> dict[str, bytes]:
+    """The PNGs of the histogram of int ||e||^2 dt and the mode occupancy (no band)."""
+    t = np.asarray(summary["e2_t"]["t"])
+    return {"ise_histogram.png": _png(_ise_histogram(Path(out), summary)),
+            "mode_occupancy.png": _png(_mode_occupancy(t, summary["occupancy"],
+                                                       summary["runs_completed"]))}
+
+
+def _preload(runs: int, plotting: bool = True) -> None:
     """What the end of a campaign of ``runs`` runs needs, loaded while its chunks run: the
     compiled kernel of the percentile bands when they will use it (a cache load, about
-    0.05 s, or its first compile, about 9 s: docs/PERFORMANCE.md), then matplotlib."""
+    0.05 s, or its first compile, about 9 s: docs/PERFORMANCE.md), then matplotlib if
+    this process draws figures (``plotting``)."""
     if runs >= BANDS_MIN_RUNS:
         try:
             from ..analysis.order_stats import preload
@@ -164,7 +200,8 @@ def _preload(runs: int) -> None:
             preload()
         except Exception:  # noqa: BLE001 - the summary's own call compiles it or reports it
             pass
-    _preload_plotting()
+    if plotting:
+        _preload_plotting()
 
 
 def _preload_plotting() -> None:
