@@ -58,6 +58,74 @@ print(painter.start() is None)
     assert r.stdout.split() == ["True"], r.stderr
 
 
+def _child_jobs():
+    """In a painter: three jobs in children of it (painter.in_child) started before any is
+    waited for, their results in order."""
+    import os
+
+    from mjftc.report.painter import in_child
+
+    waits = [in_child(os.getpid), in_child(int, "x"), in_child(os._exit, 3)]
+    out = []
+    for w in waits:
+        try:
+            out.append(w() != os.getpid())
+        except (RuntimeError, ValueError) as e:
+            out.append(type(e).__name__ + ": " + str(e)[:40])
+    return out
+
+
+def test_jobs_in_a_child_of_the_painter():
+    """painter.in_child: a result from another process; an exception as its text; a child
+    that dies as a RuntimeError; with threads in the painter, run there (no fork)."""
+    r = _python("""
+import json
+from mjftc.report import painter
+import test_painter as T
+p = painter.start()
+a = p.result(p.submit(T._child_jobs), 30)
+print(json.dumps(a))
+p.close()
+""", PYTHONPATH=str(Path(__file__).parent))
+    assert r.returncode == 0, r.stderr
+    got = json.loads(r.stdout)
+    assert got[0] is True  # another process than the painter's
+    assert got[1].startswith("RuntimeError: ValueError: invalid literal"), got
+    assert got[2].startswith("RuntimeError: the painter's child process died"), got
+    # with a thread beside it: in the painter itself (the pid test is False there), the
+    # exception itself, and os._exit would end the painter: left out
+    r = _python("""
+import json, os, threading, time
+from mjftc.report.painter import in_child
+threading.Thread(target=time.sleep, args=(5,), daemon=True).start()
+a = in_child(os.getpid)() == os.getpid()
+try:
+    in_child(int, "x")()
+except ValueError:
+    a = [a, "ValueError"]
+print(json.dumps(a))
+""")
+    assert r.returncode == 0, r.stderr
+    assert json.loads(r.stdout) == [True, "ValueError"]
+
+
+def test_two_painters_each_end_when_closed():
+    """Two painters at once (the campaign's store and figure processes): the second holds
+    no end of the first's pipes, so the first ends when closed, the second still alive."""
+    r = _python("""
+import json
+from mjftc.report import painter
+a = painter.start(); b = painter.start()
+a.close()
+out = [a._proc.exitcode, b._proc.is_alive()]
+b.close()
+out.append(b._proc.exitcode)
+print(json.dumps(out))
+""")
+    assert r.returncode == 0, r.stderr
+    assert json.loads(r.stdout) == [0, True, 0]
+
+
 @pytest.mark.parametrize("how", ["exit", "kill"])
 def test_no_process_outlives_its_parent(how):
     """The parent ends without closing the painter (os._exit, as the console script ends,

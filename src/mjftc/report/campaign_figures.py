@@ -32,39 +32,43 @@ def run_campaign_with_figures(scenario, out: Path, *,
     matplotlib while the chunks run, and draws all four figures: the two that need no
     percentile band while the summary computes the bands
     (:func:`mjftc.campaign.summary.beside_bands`), the two that need them once they are
-    in; this process imports neither zarr nor matplotlib (a process's first figure costs
+    in (the first two in a process it forks then, beside the other two: :func:`_painted`);
+    this process imports neither zarr nor matplotlib (a process's first figure costs
     0.5-0.9 CPU-s of imports, fonts and text layout, paid once instead of twice:
-    docs/PERFORMANCE.md). Where there is no painter (or it is gone) they are drawn here,
-    with matplotlib loaded while the chunks run (:func:`_preload`). All are written after
-    summary.json; the figures are the same bytes whoever draws them."""
+    docs/PERFORMANCE.md). A third process imports zarr and makes a new campaign's store
+    while the chunk threads load the kernel, then ends. Where there is no painter (or it
+    is gone) the figures are drawn here, with matplotlib loaded while the chunks run
+    (:func:`_preload`), and the store is made here where its process is missing. All are
+    written after summary.json; the figures are the same bytes whoever draws them."""
     from . import painter as painting
 
     calls = []
-    # forked now, while this process has one thread (the chunk threads start later): it
-    # imports zarr and makes a new campaign's store (runner.store_maker), then imports
-    # matplotlib while the chunks run, and draws the figures at the end
-    painter = painting.start()
-    if painter is not None:
-        try:
-            painter.submit(_import_zarr)
-        except OSError:  # gone already: everything is done here
-            painter.close()
-            painter = None
+    # forked now, while this process has one thread (the chunk threads start later): the
+    # painter imports matplotlib while the chunks run and draws the figures at the end;
+    # the store's process imports zarr and makes a new campaign's store
+    # (runner.store_maker). The painter never touches zarr (whose threads would make a
+    # fork of it unsafe) and is forked first, so that it holds no end of the other's pipes
+    painter = _started(painting.start(), None)
+    storer = _started(painting.start(), _import_zarr)
+    stores = [storer]
 
     def make_store(out_, lay, attrs, h, seed):
         try:
-            job = painter.submit(st.create_store, out_, lay, attrs, h, seed)
-        except OSError:  # the painter is gone: made here (runner.store_maker)
+            job = storer.submit(st.create_store, out_, lay, attrs, h, seed)
+        except OSError:  # the process is gone: made here (runner.store_maker)
             return None
 
         def wait():
             try:
-                return painter.result(job, _PAINTER_TIMEOUT)
+                return storer.result(job, _PAINTER_TIMEOUT)
             except (EOFError, TimeoutError, BrokenPipeError, ConnectionError):
-                # the painter is gone: the store it made, or one made here
+                # the process is gone: the store it made, or one made here
                 if (Path(out_) / st.LEDGER_NAME).is_file():
                     return st.open_ledger(out_)
                 return st.create_store(out_, lay, attrs, h, seed)
+            finally:
+                storer.close()  # its work is done
+                stores.clear()
 
         return wait
 
@@ -88,17 +92,20 @@ def run_campaign_with_figures(scenario, out: Path, *,
             progress(done, total)
 
     early: dict[str, bytes] = {}
-    unbanded: list[int] = []  # the painter's job of the two figures without a band
-    banded: list[tuple] = []  # what the band figures need, once the bands are in
+    unbanded: list[int] = []  # the painter's job that starts the two without a band
+    band_jobs: list[int] = []  # its job of the band figures, sent as the bands are in
+    banded: list[tuple] = []  # what the band figures need, when it was not sent then
+    talk = threading.Lock()  # one thread at a time sends to the painter
 
     def beside(summary):
         # the two figures that need no percentile band, drawn while the bands are computed
-        # on two threads (they release the GIL): by the painter, else here; written after
-        # summary.json
+        # on two threads (they release the GIL): by a child of the painter, else here;
+        # written after summary.json
         if painter is not None:
             try:
-                unbanded.append(painter.submit(_draw_unbanded_figures, str(out),
-                                               _unbanded_part(summary)))
+                with talk:
+                    unbanded.append(painter.submit(_start_unbanded_figures, str(out),
+                                                   _unbanded_part(summary)))
                 return
             except OSError:  # the painter is gone: drawn here
                 pass
@@ -108,25 +115,34 @@ def run_campaign_with_figures(scenario, out: Path, *,
             early.clear()
 
     def then(summary):
-        # called on the summary's band thread as soon as the bands are in: what the band
-        # figures need. The job is sent from this thread once the summary is written and
-        # the first job's figures are read back: one thread talks to the painter, and a
-        # job is never sent while the painter may be blocked sending a result nobody
-        # reads (each figure job's message and result are larger than a pipe holds)
-        if painter is not None:
-            banded.append(({k: summary[k] for k in ("e2_t", "bands", "exact_second_moment",
-                                                    "runs_completed")},
-                           _campaign_system(Path(out))))
+        # called on the summary's band thread as soon as the bands are in: the band
+        # figures' job is sent now if the first job went before it (its result is small,
+        # so the painter is never blocked sending a result nobody reads while this send
+        # waits for it to read: each figure job's message and result are larger than a
+        # pipe holds), else once the summary is written (_painted)
+        if painter is None:
+            return
+        part = ({k: summary[k] for k in ("e2_t", "bands", "exact_second_moment",
+                                         "runs_completed")}, _campaign_system(Path(out)))
+        with talk:
+            if unbanded:
+                try:
+                    band_jobs.append(painter.submit(_band_figures_and_the_others, *part))
+                except OSError:  # the painter is gone: drawn here
+                    pass
+            else:
+                banded.append(part)
 
     try:
-        with beside_bands(beside, then), (store_maker(make_store) if painter is not None
+        with beside_bands(beside, then), (store_maker(make_store) if storer is not None
                                           else contextlib.nullcontext()):
             summary = run_campaign(scenario, out, progress=cb, **kw)
         if painter is not None:
-            _painted(painter, unbanded, banded, early)
+            _painted(painter, unbanded, band_jobs, banded, early)
     finally:
-        if painter is not None:
-            painter.close()
+        for p in [painter, *stores]:
+            if p is not None:
+                p.close()
     try:
         _write_figures(out, summary, early)
     except OSError as exc:
@@ -139,23 +155,59 @@ def run_campaign_with_figures(scenario, out: Path, *,
     return summary
 
 
-def _painted(painter, unbanded: list[int], banded: list[tuple], drawn: dict) -> None:
-    """The painter's figures into ``drawn``: the job without a band read back, then the
-    band figures' job sent and read back (never sent after the first job failed). A
-    figure the painter does not deliver (gone, failed, too slow) is left out:
-    :func:`_write_figures` draws it here."""
-    for job in unbanded:
+def _started(p, first):
+    """Painter ``p`` (None if it could not be forked) with its first job ``first`` sent;
+    None if it is gone already."""
+    if p is None or first is None:
+        return p
+    try:
+        p.submit(first)
+        return p
+    except OSError:  # gone already: its work is done here
+        p.close()
+        return None
+
+
+#: in the painter: the result of the figures without a band, drawn by its child process
+_UNBANDED: list = []
+
+
+def _start_unbanded_figures(out, summary: dict) -> None:
+    """In the painter: :func:`_draw_unbanded_figures` in a process forked from it, beside
+    the band figures it draws next (:func:`_band_figures_and_the_others`)."""
+    from .painter import in_child
+
+    _UNBANDED.append(in_child(_draw_unbanded_figures, out, summary))
+
+
+def _band_figures_and_the_others(summary: dict, plant) -> dict[str, bytes]:
+    """In the painter: the band figures, and the other two from its child (left out if it
+    failed: drawn by the campaign's process instead)."""
+    figs = _draw_band_figures(summary, plant)
+    while _UNBANDED:
         try:
-            drawn.update(painter.result(job, _PAINTER_TIMEOUT))
-        except Exception:  # noqa: BLE001 - drawn here instead (and any error reported)
-            # and nothing more sent: a painter that timed out may be blocked sending
-            return
-    for part, plant in banded:
-        try:
-            drawn.update(painter.result(painter.submit(_draw_band_figures, part, plant),
-                                        _PAINTER_TIMEOUT))
-        except Exception:  # noqa: BLE001 - drawn here instead (and any error reported)
+            figs.update(_UNBANDED.pop(0)())
+        except Exception:  # noqa: BLE001 - write_figures draws them and reports any error
             pass
+    return figs
+
+
+def _painted(painter, unbanded: list[int], band_jobs: list[int], banded: list[tuple],
+             drawn: dict) -> None:
+    """The painter's figures into ``drawn``: the job that starts the two without a band
+    read back (at once: a child of the painter draws them), then the band figures' job
+    (sent already, or sent now) read back with all four; nothing is sent once a job
+    failed. A figure the painter does not deliver (gone, failed, too slow) is left out:
+    :func:`_write_figures` draws it here."""
+    try:
+        for job in unbanded + band_jobs:
+            drawn.update(painter.result(job, _PAINTER_TIMEOUT) or {})
+        for part in banded:
+            drawn.update(painter.result(painter.submit(_band_figures_and_the_others, *part),
+                                        _PAINTER_TIMEOUT))
+    except Exception:  # noqa: BLE001 - drawn here instead (and any error reported)
+        # and nothing more sent: a painter that timed out may be blocked sending
+        pass
 
 
 #: how long the painter's results are waited for before they are made here instead (s)

@@ -2,14 +2,18 @@
 
 matplotlib holds the GIL while it draws, so figures drawn in threads take turns on one
 core; the end of a campaign is four figures (about 0.25 s each on a 2-core VM) while the
-other core idles. :class:`Painter` forks one process for some of them.
+other core idles. :class:`Painter` forks one process for some of them; a campaign runs two
+(one makes its store, one draws), and a painter with a single thread can run a job in a
+process forked from itself (:func:`in_child`), beside its next jobs.
 
 It is forked when it is made, and it must be made while the process has a single thread
 (:func:`start` checks): a fork copies every lock as it is, and one held by another thread
 would stay held in the child. It then takes jobs ``(function, args)`` from a pipe, one
 after another, and sends each result (or the exception's text) back. It never outlives
 its parent: it holds no end of the job pipe's writing side, so it reads end-of-file and
-exits as soon as the parent closes it or dies (killed included); it ignores Ctrl-C (the
+exits as soon as the parent closes it or dies (killed included; a later painter closes
+its copy of an earlier one's ends at its start, so each job pipe has one writer); it
+ignores Ctrl-C (the
 parent's to handle) and writes to no stream of the parent's (its stdout and stderr are
 /dev/null, so a caller waiting for the parent's output to close does not wait for it).
 """
@@ -19,6 +23,8 @@ from __future__ import annotations
 import os
 import sys
 import threading
+import weakref
+from collections.abc import Callable
 
 __all__ = ["Painter", "start"]
 
@@ -44,14 +50,19 @@ class Painter:
         ctx = multiprocessing.get_context("fork")
         jobs_r, self._jobs = ctx.Pipe(duplex=False)
         self._results, res_w = ctx.Pipe(duplex=False)
+        # this process's ends of the painters already running: closed in the new one, so
+        # that each painter's job pipe has one writer, this process (end-of-file when it
+        # goes)
+        others = [c for p in _LIVE for c in (p._jobs, p._results)]
         self._proc = ctx.Process(target=_serve, args=(jobs_r, self._jobs, self._results,
-                                                      res_w),
+                                                      res_w, others),
                                  name="mjftc-painter", daemon=True)
         self._proc.start()
         jobs_r.close()
         res_w.close()
         self._sent = 0
         self._done: dict[int, tuple[bool, object]] = {}
+        _LIVE.add(self)
 
     def submit(self, fn, *args) -> int:
         """Send job ``fn(*args)`` (both picklable); returns its number (0, 1, ...)."""
@@ -80,6 +91,7 @@ class Painter:
     def close(self) -> None:
         """End the process: it reads end-of-file once its job is done; one still busy
         after a second is terminated."""
+        _LIVE.discard(self)
         try:
             self._jobs.close()
             self._results.close()
@@ -94,11 +106,68 @@ def _raise(exc: BaseException):
     raise exc
 
 
-def _serve(jobs_r, jobs_w, res_r, res_w) -> None:  # pragma: no cover - in the child
+#: the painters of this process not closed yet
+_LIVE: weakref.WeakSet = weakref.WeakSet()
+
+
+def in_child(fn, *args) -> Callable[[], object]:
+    """In a painter: run ``fn(*args)`` in a process forked from this one (beside the
+    painter's next jobs) and return a function that waits for its result and returns it
+    (raises its exception, or RuntimeError if the child died). Where this process has
+    more than one thread (a fork would copy their locks as they are), ``fn`` runs here,
+    now. The child keeps only its result pipe open and writes to nothing else; it ends
+    when the result is read, or when this process goes (its pipe breaks)."""
+    import pickle
+
+    if threading.active_count() != 1:
+        try:
+            value = fn(*args)
+        except Exception as exc:  # noqa: BLE001 - raised when asked for, as in a child
+            err = exc
+            return lambda: _raise(err)
+        return lambda: value
+    r, w = os.pipe()
+    pid = os.fork()
+    if pid == 0:  # pragma: no cover - in the child
+        code = 1
+        try:
+            os.closerange(3, w)
+            os.closerange(w + 1, 1 << 16)
+            try:
+                out = (True, fn(*args))
+            except Exception as exc:  # noqa: BLE001 - its text, for the caller to raise
+                out = (False, f"{type(exc).__name__}: {exc}")
+            with os.fdopen(w, "wb") as f:
+                pickle.dump(out, f)
+            code = 0
+        finally:
+            os._exit(code)
+    os.close(w)
+
+    def wait():
+        try:
+            with os.fdopen(r, "rb") as f:
+                data = f.read()
+        finally:
+            os.waitpid(pid, 0)
+        try:
+            ok, value = pickle.loads(data)
+        except Exception:  # noqa: BLE001 - nothing or a part of it: the child died
+            raise RuntimeError("the painter's child process died before its result") from None
+        if not ok:
+            raise RuntimeError(value)
+        return value
+
+    return wait
+
+
+def _serve(jobs_r, jobs_w, res_r, res_w, others=()) -> None:  # pragma: no cover - child
     import signal
 
     jobs_w.close()  # so that the parent's end is the last: end-of-file when it goes
     res_r.close()
+    for c in others:  # the parent's ends of its other painters
+        c.close()
     signal.signal(signal.SIGINT, signal.SIG_IGN)
     null = os.open(os.devnull, os.O_RDWR)
     os.dup2(null, 1)
