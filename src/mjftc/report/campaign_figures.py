@@ -183,12 +183,15 @@ def _start_unbanded_figures(out, summary: dict) -> None:
 def _band_figures_and_the_others(summary: dict, plant) -> dict[str, bytes]:
     """In the painter: the band figures, and the other two from its child (left out if it
     failed: drawn by the campaign's process instead)."""
-    figs = _draw_band_figures(summary, plant)
-    while _UNBANDED:
-        try:
-            figs.update(_UNBANDED.pop(0)())
-        except Exception:  # noqa: BLE001 - write_figures draws them and reports any error
-            pass
+    figs: dict[str, bytes] = {}
+    try:
+        figs.update(_draw_band_figures(summary, plant))
+    finally:  # the child's figures read (and the child reaped) whatever became of these
+        while _UNBANDED:
+            try:
+                figs.update(_UNBANDED.pop(0)())
+            except Exception:  # noqa: BLE001 - write_figures draws them, reports any error
+                pass
     return figs
 
 
