@@ -181,15 +181,23 @@ def _start_unbanded_figures(out, summary: dict) -> None:
 
 
 def _band_figures_and_the_others(summary: dict, plant) -> dict[str, bytes]:
-    """In the painter: the band figures, and the other two from its child (left out if it
-    failed: drawn by the campaign's process instead)."""
+    """In the painter: the attitude bands, the error bands by another child beside it, and
+    the two figures without a band from the first child (any figure a child did not
+    deliver is left out: drawn by the campaign's process instead)."""
+    from .painter import in_child
+
+    t = np.asarray(summary["e2_t"]["t"])
+    n = summary["runs_completed"]
+    waits = [in_child(lambda: {"error_bands.png": _png(_error_bands(t, summary, n))})]
     figs: dict[str, bytes] = {}
     try:
-        figs.update(_draw_band_figures(summary, plant))
-    finally:  # the child's figures read (and the child reaped) whatever became of these
-        while _UNBANDED:
+        figs["attitude_bands.png"] = _png(_attitude_bands(t, summary["bands"], n, plant))
+    finally:  # the children's figures read (and they reaped) whatever became of these
+        waits += _UNBANDED
+        _UNBANDED.clear()
+        for wait in waits:
             try:
-                figs.update(_UNBANDED.pop(0)())
+                figs.update(wait())
             except Exception:  # noqa: BLE001 - write_figures draws them, reports any error
                 pass
     return figs
@@ -220,14 +228,6 @@ _PAINTER_TIMEOUT = 60.0
 def _import_zarr() -> None:
     """In the painter, before it makes a store: zarr's import (about 0.3 s)."""
     import zarr  # noqa: F401
-
-
-def _draw_band_figures(summary: dict, plant) -> dict[str, bytes]:
-    """The PNGs of the two band figures (in the painter process)."""
-    t = np.asarray(summary["e2_t"]["t"])
-    n = summary["runs_completed"]
-    return {"attitude_bands.png": _png(_attitude_bands(t, summary["bands"], n, plant)),
-            "error_bands.png": _png(_error_bands(t, summary, n))}
 
 
 def _unbanded_part(summary: dict) -> dict:
