@@ -6,10 +6,11 @@
 For each N: a full ``mjftc montecarlo`` campaign of the paper scenario (10 s at 1 kHz) in a
 fresh subprocess (wall time incl. process start-up, the numba cache load and the summary; its
 CPU seconds, user + system of the child),
-runs/s, trajectory-steps/s (N * 10^4 / wall), the peak of the command's RSS and its painter
-process's summed (sampled every 50 ms) and the subprocess's peak RSS (ru_maxrss of
-the children). ``--big`` adds N = 10^5 (memory). Also the kernel alone (simulate_problem,
-in-process, warm) for N = 1024.
+runs/s, trajectory-steps/s (N * 10^4 / wall), the peak of the command's RSS and all its
+descendants' summed (sampled every 50 ms: the painter, the store's process and the
+painter's children; shared pages counted once per process) and the subprocess's peak RSS
+(ru_maxrss of the children). ``--big`` adds N = 10^5 (memory). Also the kernel alone
+(simulate_problem, in-process, warm) for N = 1024.
 
 Peer: python-control ``input_output_response`` on one path of the same closed loop,
 simplified to continuous time: plant x' = A_i x + B_i (u + f) + F_i g, observer (26) with
@@ -126,7 +127,7 @@ def _campaign(N: int, workers: int) -> dict:
     # 50 ms: what the machine must hold (ru_maxrss is the largest single process)
     peak_sum = 0
     while p.poll() is None:
-        peak_sum = max(peak_sum, _rss_kib(p.pid) + sum(_rss_kib(c) for c in _children(p.pid)))
+        peak_sum = max(peak_sum, _rss_kib(p.pid) + sum(_rss_kib(c) for c in _descendants(p.pid)))
         time.sleep(0.05)
     _, err = p.communicate()
     wall = time.perf_counter() - t0
@@ -157,6 +158,18 @@ def _children(pid: int) -> list[int]:
         return [int(c) for c in Path(f"/proc/{pid}/task/{pid}/children").read_text().split()]
     except OSError:
         return []
+
+
+def _descendants(pid: int) -> list[int]:
+    """Every process below ``pid`` (the painter, the store's process, the painter's
+    children); their RSS summed counts the pages they share once per process: an upper
+    bound of what the machine must hold."""
+    out, todo = [], _children(pid)
+    while todo:
+        c = todo.pop()
+        out.append(c)
+        todo += _children(c)
+    return out
 
 
 def kernel_only(N: int = 1024, repeats: int = 3) -> dict:
