@@ -50,7 +50,6 @@ def run_campaign_with_figures(scenario, out: Path, *,
     # fork of it unsafe) and is forked first, so that it holds no end of the other's pipes
     painter = _started(painting.start(), None)
     storer = _started(painting.start(), _import_zarr)
-    stores = [storer]
 
     def make_store(out_, lay, attrs, h, seed):
         try:
@@ -67,8 +66,7 @@ def run_campaign_with_figures(scenario, out: Path, *,
                     return st.open_ledger(out_)
                 return st.create_store(out_, lay, attrs, h, seed)
             finally:
-                storer.close()  # its work is done
-                stores.clear()
+                storer.close()  # its work is done (closing again later is a no-op)
 
         return wait
 
@@ -140,7 +138,7 @@ def run_campaign_with_figures(scenario, out: Path, *,
         if painter is not None:
             _painted(painter, unbanded, band_jobs, banded, early)
     finally:
-        for p in [painter, *stores]:
+        for p in (painter, storer):
             if p is not None:
                 p.close()
     try:
