@@ -19,7 +19,10 @@ minutes, so each round compares like with like), medians printed:
    bench_montecarlo.py).
 
 floor = (1) + (2): the command's wall if everything else (metrics, store writes, summary,
-figures, matplotlib's and zarr's imports) took no time at all. Not a test.
+figures, matplotlib's and zarr's imports) took no time at all. Beside it the CPU budget:
+the command's CPU (its process and every descendant) over the cores is a wall no schedule
+of that work can beat, and what the kernel's work leaves of 5 s x cores is what everything
+else must fit in. Not a test.
 """
 
 from __future__ import annotations
@@ -107,14 +110,27 @@ def kernel_phase(pb, runs: int) -> float:
     return time.perf_counter() - t0
 
 
-def command(runs: int) -> float:
+def command(runs: int) -> tuple[float, float]:
+    """Wall and CPU (user + system, the command's process and every descendant it and they
+    waited for: the store's process, the painter and its children) of the command."""
     out = Path(tempfile.mkdtemp(prefix="floor_mc_")) / "mc"
     t0 = time.perf_counter()
-    subprocess.run([str(BIN), "montecarlo", "paper", "--runs", str(runs), "--out", str(out)],
-                   capture_output=True, check=True)
+    p = subprocess.Popen([str(BIN), "montecarlo", "paper", "--runs", str(runs), "--out",
+                          str(out)], stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
+    err = p.stderr.read()
+    _, status, ru = os.wait4(p.pid, 0)
     wall = time.perf_counter() - t0
+    p.returncode = os.waitstatus_to_exitcode(status)
     shutil.rmtree(out.parent, ignore_errors=True)
-    return wall
+    if p.returncode:
+        raise SystemExit(f"the command failed ({p.returncode}): {err.decode()[-2000:]}")
+    return wall, ru.ru_utime + ru.ru_stime
+
+
+def _cpu() -> float:
+    """This process's CPU so far (every thread), s."""
+    t = os.times()
+    return t.user + t.system
 
 
 def main() -> None:
@@ -138,12 +154,16 @@ def main() -> None:
     command(100)  # the command's own caches (metrics pass, bands) warm
     rows = []
     for r in range(a.rounds):
-        row = {"numba": _spawned(_NUMBA), "first": _spawned(_FIRST),
-               "kernel": kernel_phase(pb, a.runs), "command": command(a.runs)}
+        row = {"numba": _spawned(_NUMBA), "first": _spawned(_FIRST)}
+        c0 = _cpu()
+        row["kernel"] = kernel_phase(pb, a.runs)
+        row["kernel_cpu"] = _cpu() - c0
+        row["command"], row["command_cpu"] = command(a.runs)
         rows.append(row)
         print(f"round {r + 1}: numba floor {row['numba']:.3f} s, start-up to the first "
               f"kernel step {row['first']:.3f} s, kernel phase {row['kernel']:.3f} s, "
-              f"command {row['command']:.3f} s", flush=True)
+              f"command {row['command']:.3f} s ({row['command_cpu']:.2f} CPU-s; the kernel "
+              f"phase {row['kernel_cpu']:.2f} CPU-s)", flush=True)
     med = {k: statistics.median(x[k] for x in rows) for k in rows[0]}
     floor = med["first"] + med["kernel"]
     steps = a.runs * pb.nsteps
@@ -161,7 +181,15 @@ def main() -> None:
           f"({steps / med['command']:.3g} steps/s) |")
     print(f"| the rest (metrics, store, summary, figures, their imports) | "
           f"{med['command'] - floor:.2f} |")
+    ncpu = len(os.sched_getaffinity(0))
     print(f"\nissue 16's target: 5 s; the floor leaves {5.0 - floor:.2f} s for the rest")
+    print(f"\nCPU budget ({ncpu} cores): the command used {med['command_cpu']:.2f} CPU-s, so no "
+          f"schedule of that work ends before {med['command_cpu'] / ncpu:.2f} s; of it the "
+          f"kernel's work {med['kernel_cpu']:.2f} CPU-s and everything else "
+          f"{med['command_cpu'] - med['kernel_cpu']:.2f} CPU-s. In 5 s the {ncpu} cores give "
+          f"{5.0 * ncpu:.1f} CPU-s: everything else would have to fit in "
+          f"{5.0 * ncpu - med['kernel_cpu']:.2f} CPU-s, on a schedule that never leaves a "
+          "core idle (the start-up, about a core's, leaves the other mostly idle)")
 
 
 if __name__ == "__main__":
