@@ -159,6 +159,7 @@ def main() -> None:
         row["kernel"] = kernel_phase(pb, a.runs)
         row["kernel_cpu"] = _cpu() - c0
         row["command"], row["command_cpu"] = command(a.runs)
+        row["else_cpu"] = row["command_cpu"] - row["kernel_cpu"]
         rows.append(row)
         print(f"round {r + 1}: numba floor {row['numba']:.3f} s, start-up to the first "
               f"kernel step {row['first']:.3f} s, kernel phase {row['kernel']:.3f} s, "
@@ -186,8 +187,8 @@ def main() -> None:
     print(f"\nCPU budget ({ncpu} cores): the command used {med['command_cpu']:.2f} CPU-s, so no "
           f"schedule of that work ends before {med['command_cpu'] / ncpu:.2f} s; of it the "
           f"kernel's work {med['kernel_cpu']:.2f} CPU-s and everything else "
-          f"{med['command_cpu'] - med['kernel_cpu']:.2f} CPU-s. In 5 s the {ncpu} cores give "
-          f"{5.0 * ncpu:.1f} CPU-s: everything else would have to fit in "
+          f"{med['else_cpu']:.2f} CPU-s (the median of each round's difference). In 5 s "
+          f"the {ncpu} cores give {5.0 * ncpu:.1f} CPU-s: everything else would have to fit in "
           f"{5.0 * ncpu - med['kernel_cpu']:.2f} CPU-s, on a schedule that never leaves a "
           "core idle (the start-up, about a core's, leaves the other mostly idle)")
 
