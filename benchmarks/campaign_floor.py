@@ -142,6 +142,7 @@ def main() -> None:
     import numpy as np
 
     from mjftc.api import prepare
+    from mjftc.campaign.executors import available_cores
     from mjftc.sim.engine import simulate_problem, structure
     from mjftc.sim.kernel.codegen import is_compiled
 
@@ -182,7 +183,7 @@ def main() -> None:
           f"({steps / med['command']:.3g} steps/s) |")
     print(f"| the rest (metrics, store, summary, figures, their imports) | "
           f"{med['command'] - floor:.2f} |")
-    ncpu = len(os.sched_getaffinity(0))
+    ncpu = available_cores()
     print(f"\nissue 16's target: 5 s; the floor leaves {5.0 - floor:.2f} s for the rest")
     print(f"\nCPU budget ({ncpu} cores): the command used {med['command_cpu']:.2f} CPU-s, so no "
           f"schedule of that work ends before {med['command_cpu'] / ncpu:.2f} s; of it the "

@@ -48,7 +48,7 @@ def run_campaign_with_figures(scenario, out: Path, *,
     # the store's process imports zarr and makes a new campaign's store
     # (runner.store_maker). The painter never touches zarr (whose threads would make a
     # fork of it unsafe) and is forked first, so that it holds no end of the other's pipes
-    painter = _started(painting.start(), None)
+    painter = painting.start()
     storer = _started(painting.start(), _import_zarr)
 
     def make_store(out_, lay, attrs, h, seed):
@@ -156,8 +156,8 @@ def run_campaign_with_figures(scenario, out: Path, *,
 def _started(p, first):
     """Painter ``p`` (None if it could not be forked) with its first job ``first`` sent;
     None if it is gone already."""
-    if p is None or first is None:
-        return p
+    if p is None:
+        return None
     try:
         p.submit(first)
         return p
